@@ -1,0 +1,136 @@
+"""Tracking metrics of a closed-loop run, batched over drones.
+
+All metrics take the records of :class:`quad_env.simulator.SimulationResult` (or plain
+arrays): times ``t`` (T,), tracking errors ``error`` (T, N, 6) and inputs ``control``
+(T, N, 6) sampled at the control instants.
+
+Definitions
+-----------
+settling time
+    The first control instant after which ``max_j |eps_j|`` stays within ``band`` (default
+    the paper's epsilon_1 = 0.01) until the end of the run; ``None`` (NaN in arrays) if the
+    last sample is outside the band. Theorem 2 claims it is below T_p for delta = 0.
+tail RMSE, tail max
+    ``sqrt(mean ||eps||_2^2)`` and ``max ||eps||_2`` over the tail ``t >= tail_start``
+    (default: half the duration).
+IAE, ITAE
+    ``int ||eps||_2 dt`` and ``int t ||eps||_2 dt`` over the whole run (rectangle rule at
+    the control period).
+control effort
+    ``int ||u||_2^2 dt`` over the whole run (rectangle rule).
+chattering index
+    Per channel, the total variation ``sum_k |u_{k+1} - u_k|`` over the tail divided by the
+    tail's duration [unit of u per second]. A smooth input has a small index; a bang-bang
+    sign term at the control rate has a large one.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+DEFAULT_BAND = 0.01
+
+
+@dataclass
+class TrackingMetrics:
+    """Metrics of N drones; each field is an array over drones ((N,) or (N, 6))."""
+
+    settling_time: np.ndarray
+    rmse_tail: np.ndarray
+    max_error_tail: np.ndarray
+    iae: np.ndarray
+    itae: np.ndarray
+    control_effort: np.ndarray
+    chattering: np.ndarray
+
+    def for_drone(self, i: int = 0) -> dict:
+        """Plain-Python metrics of drone ``i`` (JSON-ready; ``settling_time`` may be None)."""
+        st = float(self.settling_time[i])
+        return {
+            "settling_time": None if not np.isfinite(st) else st,
+            "rmse_tail": float(self.rmse_tail[i]),
+            "max_error_tail": float(self.max_error_tail[i]),
+            "iae": float(self.iae[i]),
+            "itae": float(self.itae[i]),
+            "control_effort": float(self.control_effort[i]),
+            "chattering": [float(c) for c in self.chattering[i]],
+        }
+
+
+def _as_batch(a, name):
+    a = np.asarray(a, dtype=np.float64)
+    if a.ndim == 2:
+        a = a[:, None, :]
+    if a.ndim != 3 or a.shape[-1] != 6:
+        raise ValueError(f"{name} must have shape (T, 6) or (T, N, 6), got {np.shape(a)}")
+    return a
+
+
+def settling_time(t, error, band: float = DEFAULT_BAND) -> np.ndarray:
+    """First instant after which max_j |eps_j| <= band for good; NaN where never. Shape (N,)."""
+    t = np.asarray(t, dtype=np.float64)
+    e = _as_batch(error, "error")
+    outside = np.max(np.abs(e), axis=2) > band  # (T, N)
+    result = np.full(e.shape[1], np.nan)
+    for i in range(e.shape[1]):
+        idx = np.flatnonzero(outside[:, i])
+        if idx.size == 0:
+            result[i] = t[0]
+        elif idx[-1] + 1 < t.size:
+            result[i] = t[idx[-1] + 1]
+    return result
+
+
+def tail_mask(t, tail_start: float | None = None) -> np.ndarray:
+    """Boolean mask of the tail ``t >= tail_start`` (default: half of the run)."""
+    t = np.asarray(t, dtype=np.float64)
+    if tail_start is None:
+        tail_start = 0.5 * (t[-1] + (t[1] - t[0] if t.size > 1 else 0.0))
+    mask = t >= tail_start
+    if not np.any(mask):
+        raise ValueError(f"tail start {tail_start} is after the end of the run ({t[-1]:g} s)")
+    return mask
+
+
+def chattering_index(t, control, tail_start: float | None = None) -> np.ndarray:
+    """Total variation of u per second over the tail, per channel. Shape (N, 6)."""
+    t = np.asarray(t, dtype=np.float64)
+    u = _as_batch(control, "control")
+    mask = tail_mask(t, tail_start)
+    ut = u[mask]
+    tt = t[mask]
+    if ut.shape[0] < 2:
+        return np.zeros((u.shape[1], 6))
+    duration = tt[-1] - tt[0]
+    return np.sum(np.abs(np.diff(ut, axis=0)), axis=0) / duration
+
+
+def tracking_metrics(t, error, control, *, band: float = DEFAULT_BAND,
+                     tail_start: float | None = None) -> TrackingMetrics:
+    """All metrics of the module docstring for a batch of drones."""
+    t = np.asarray(t, dtype=np.float64)
+    e = _as_batch(error, "error")
+    u = _as_batch(control, "control")
+    if t.ndim != 1 or t.size != e.shape[0] or u.shape[:2] != e.shape[:2]:
+        raise ValueError("t, error and control must share their first (time) dimension")
+    if not (np.all(np.isfinite(e)) and np.all(np.isfinite(u))):
+        raise ValueError("records contain non-finite values")
+    dt = t[1] - t[0] if t.size > 1 else 1.0
+    norm = np.linalg.norm(e, axis=2)  # (T, N)
+    mask = tail_mask(t, tail_start)
+    return TrackingMetrics(
+        settling_time=settling_time(t, e, band),
+        rmse_tail=np.sqrt(np.mean(norm[mask] ** 2, axis=0)),
+        max_error_tail=np.max(norm[mask], axis=0),
+        iae=np.sum(norm, axis=0) * dt,
+        itae=np.sum(t[:, None] * norm, axis=0) * dt,
+        control_effort=np.sum(np.sum(u * u, axis=2), axis=0) * dt,
+        chattering=chattering_index(t, u, tail_start),
+    )
+
+
+def result_metrics(result, *, band: float = DEFAULT_BAND, tail_start: float | None = None) -> TrackingMetrics:
+    """:func:`tracking_metrics` of a :class:`~quad_env.simulator.SimulationResult`."""
+    return tracking_metrics(result.t, result.error, result.control, band=band, tail_start=tail_start)
