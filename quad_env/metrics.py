@@ -134,3 +134,24 @@ def tracking_metrics(t, error, control, *, band: float = DEFAULT_BAND,
 def result_metrics(result, *, band: float = DEFAULT_BAND, tail_start: float | None = None) -> TrackingMetrics:
     """:func:`tracking_metrics` of a :class:`~quad_env.simulator.SimulationResult`."""
     return tracking_metrics(result.t, result.error, result.control, band=band, tail_start=tail_start)
+
+
+def run_summary(result, *, band: float = DEFAULT_BAND, tail_start: float | None = None, drone: int = 0) -> dict:
+    """The JSON-ready summary of one drone of a run, as ``quadtrack simulate --json`` prints it.
+
+    Keys: ``diverged``, ``status``, ``settling_time`` (None if never), ``rmse_tail``,
+    ``max_error_tail``, ``iae``, ``itae``, ``control_effort``, ``chattering`` (6 values),
+    ``steps``. A drone that diverged has every metric set to None (its records stop at the
+    divergence, so the numbers would mislead); ``diverged_at`` then gives the time.
+    """
+    status = str(result.status[drone])
+    out = {"diverged": status != "ok", "status": status, "steps": int(result.steps[drone])}
+    keys = ("settling_time", "rmse_tail", "max_error_tail", "iae", "itae", "control_effort", "chattering")
+    if status != "ok":
+        out.update({k: None for k in keys})
+        out["diverged_at"] = float(result.steps[drone] * result.dt)
+        return out
+    m = tracking_metrics(result.t, result.error[:, drone:drone + 1], result.control[:, drone:drone + 1],
+                         band=band, tail_start=tail_start)
+    out.update(m.for_drone(0))
+    return out
