@@ -1,0 +1,820 @@
+"""External disturbances δ(t) ∈ R^6 of the quadrotor model.
+
+In the paper's model (5),
+
+    Γ̇1 = Γ2,    Γ̇2 = Q(Γ2) + G(Γ1) u + δ(t),
+
+the disturbance δ(t) = [δ_1, ..., δ_6]^T is added to the six acceleration channels
+(ẍ, ÿ, z̈, φ̈, θ̈, ψ̈).  Section V applies the same δ_j to all six channels:
+
+=====================  ============================================================
+name                   δ_j(t)
+=====================  ============================================================
+``none``               0
+``constant``           3
+``sine``               3 sin(3t)
+``hybrid``             5 + 6 sin(6πt + 1) + 8 sin(8πt) + 6 sin(10πt + 2)
+``lissajous-hybrid``   6 + 2 sin(3πt + 1) + 3 sin(4πt) + 4 sin(5πt + 2)
+=====================  ============================================================
+
+and switches the sine and hybrid ones on after 2 s with a Heaviside factor ϑ(t - 2)
+(Fig. 11(c)-(d)); see :class:`OnsetDisturbance` and :func:`make_disturbance`.
+
+Every disturbance is a frozen dataclass with ``values(t)`` (vectorized over an array
+of times, returning ``np.shape(t) + (6,)`` float64) and ``describe()``.  The
+sinusoid family (zero, constant, sinusoid, sums of sinusoids, expressions that are
+sums of sinusoids, per-channel combinations of those, and an onset of one) can be
+converted by :func:`to_sinusoid_sum` into plain arrays that the numba kernel
+:func:`sinusoid_sum_value` evaluates inside a compiled simulation loop.
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+import re
+from dataclasses import dataclass
+from typing import Any, Sequence
+
+import numba
+import numpy as np
+
+from .expression import Expression, ExpressionError, parse_expression
+
+__all__ = [
+    "N_CHANNELS",
+    "Disturbance",
+    "NoDisturbance",
+    "ConstantDisturbance",
+    "SinusoidDisturbance",
+    "SinusoidSumDisturbance",
+    "ExpressionDisturbance",
+    "PerChannelDisturbance",
+    "OnsetDisturbance",
+    "PAPER_DISTURBANCES",
+    "paper_disturbance",
+    "make_disturbance",
+    "to_sinusoid_sum",
+    "sinusoid_sum_value",
+    "sample_hybrid_disturbance",
+    "ExpressionError",
+]
+
+#: Number of disturbed acceleration channels of model (5): ẍ, ÿ, z̈, φ̈, θ̈, ψ̈.
+N_CHANNELS = 6
+
+
+# ----------------------------------------------------------------------------- helpers
+
+def _times(t) -> np.ndarray:
+    return np.asarray(t, dtype=np.float64)
+
+
+def _is_real_number(x: Any) -> bool:
+    return isinstance(x, numbers.Real) and not isinstance(x, bool)
+
+
+def _channel_param(value, name: str) -> float | tuple[float, ...]:
+    """A scalar (same on all channels) or a 6-vector, validated and made hashable."""
+    arr = np.asarray(value, dtype=np.float64)
+    if arr.shape == ():
+        v = float(arr)
+        if not math.isfinite(v):
+            raise ValueError(f"{name} must be finite, got {v}")
+        return v
+    if arr.shape != (N_CHANNELS,):
+        raise ValueError(f"{name} must be a scalar or a vector of {N_CHANNELS} values, "
+                         f"got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must be finite, got {arr.tolist()}")
+    return tuple(float(x) for x in arr)
+
+
+def _term_param(value, name: str):
+    """(K,) shared by all channels or (6, K) per channel, as (nested) tuples."""
+    arr = np.asarray(value, dtype=np.float64)
+    if arr.ndim == 0:
+        arr = arr.reshape(1)
+    if arr.ndim == 1:
+        out = tuple(float(x) for x in arr)
+    elif arr.ndim == 2 and arr.shape[0] == N_CHANNELS:
+        out = tuple(tuple(float(x) for x in row) for row in arr)
+    else:
+        raise ValueError(f"{name} must have shape (K,) or ({N_CHANNELS}, K), got "
+                         f"shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise ValueError(f"{name} must be finite")
+    return out
+
+
+def _to_6(param) -> np.ndarray:
+    return np.broadcast_to(np.asarray(param, dtype=np.float64), (N_CHANNELS,)).copy()
+
+
+def _fmt(x: float) -> str:
+    """A short text for a number, as a multiple of pi when that is shorter and exact."""
+    s = f"{x:.6g}"
+    if float(s) == x:
+        return s
+    q = x / math.pi
+    sq = f"{q:.6g}"
+    if float(sq) * math.pi == x:
+        return "pi" if sq == "1" else ("-pi" if sq == "-1" else f"{sq}*pi")
+    return repr(float(x))
+
+
+def _sine_text(offset: float, terms: Sequence[tuple[float, float, float]]) -> str:
+    """``offset + a*sin(w*t + p) + ...`` as a parseable expression."""
+    parts: list[str] = []
+    if offset != 0.0 or not terms:
+        parts.append(_fmt(offset))
+    for a, w, p in terms:
+        if a == 0.0:
+            continue
+        arg = "t" if w == 1.0 else f"{_fmt(w)}*t"
+        if p != 0.0:
+            arg += f" + {_fmt(p)}" if p > 0 else f" - {_fmt(-p)}"
+        body = f"sin({arg})" if abs(a) == 1.0 else f"{_fmt(abs(a))}*sin({arg})"
+        if not parts:
+            parts.append(body if a > 0 else "-" + body)
+        else:
+            parts.append(("+ " if a > 0 else "- ") + body)
+    if not parts:
+        return "0"
+    return " ".join(parts)
+
+
+def _joined(texts: list[str]) -> str:
+    """One text when all channels agree, else ``[c1, c2, c3, c4, c5, c6]``."""
+    if all(x == texts[0] for x in texts):
+        return texts[0]
+    return "[" + ", ".join(texts) + "]"
+
+
+def _check_onset(onset, name: str = "onset") -> float:
+    if not _is_real_number(onset) or not math.isfinite(float(onset)) or float(onset) < 0:
+        raise ValueError(f"{name} must be a finite number of seconds >= 0, got {onset!r}")
+    return float(onset)
+
+
+# -------------------------------------------------------------------------- base class
+
+@dataclass(frozen=True)
+class Disturbance:
+    """Base class of the disturbances δ(t) ∈ R^6 of model (5).
+
+    δ(t) is added to the accelerations Γ̇2 = [ẍ, ÿ, z̈, φ̈, θ̈, ψ̈] in (5).
+    Subclasses implement :meth:`values` and :meth:`describe`.
+    """
+
+    def values(self, t) -> np.ndarray:
+        """δ(t) at the time(s) ``t``.
+
+        Parameters
+        ----------
+        t : float or array_like
+            Time(s) in seconds, any shape.
+
+        Returns
+        -------
+        numpy.ndarray
+            float64 of shape ``np.shape(t) + (6,)``: the six channels of δ(t)
+            (entering Γ̇2 of eq. (5)) along the last axis.
+        """
+        raise NotImplementedError
+
+    def describe(self) -> str:
+        """A short human-readable label, such as ``3*sin(3*t)`` or ``none``.
+
+        Apart from ``none``, the label is an expression of ``t`` (or six of them in
+        brackets when the channels differ) that :func:`make_disturbance` accepts.
+        """
+        return _joined([self.describe_channel(j) for j in range(N_CHANNELS)])
+
+    def describe_channel(self, j: int) -> str:
+        """Channel ``j`` of δ(t) as an expression of ``t``."""
+        raise NotImplementedError
+
+    def __call__(self, t) -> np.ndarray:
+        """Same as :meth:`values`."""
+        return self.values(t)
+
+
+@dataclass(frozen=True)
+class NoDisturbance(Disturbance):
+    """δ(t) = 0 (Figs. 4-6 and 13 of the paper)."""
+
+    def values(self, t) -> np.ndarray:
+        return np.zeros(np.shape(t) + (N_CHANNELS,), dtype=np.float64)
+
+    def describe(self) -> str:
+        return "none"
+
+    def describe_channel(self, j: int) -> str:
+        return "0"
+
+
+@dataclass(frozen=True)
+class ConstantDisturbance(Disturbance):
+    """δ(t) = c, a constant (the paper's δ_j = 3 in Figs. 8-10 and 14(b)).
+
+    Parameters
+    ----------
+    value : float or array_like of shape (6,)
+        The same value on all six channels of (5), or one value per channel.
+    """
+
+    value: float | tuple[float, ...] = 0.0
+
+    def __post_init__(self):
+        object.__setattr__(self, "value", _channel_param(self.value, "value"))
+
+    def values(self, t) -> np.ndarray:
+        shape = np.shape(t) + (N_CHANNELS,)
+        return np.array(np.broadcast_to(_to_6(self.value), shape), dtype=np.float64)
+
+    def describe_channel(self, j: int) -> str:
+        return _fmt(_to_6(self.value)[j])
+
+
+@dataclass(frozen=True)
+class SinusoidDisturbance(Disturbance):
+    """δ(t) = offset + amplitude · sin(ω t + phase) (the paper's 3 sin(3t)).
+
+    Parameters
+    ----------
+    amplitude, angular_frequency : float or array_like of shape (6,)
+        Amplitude and angular frequency ω in rad/s, shared or per channel.
+    phase, offset : float or array_like of shape (6,), optional
+        Phase in rad and constant offset; default 0.
+    """
+
+    amplitude: float | tuple[float, ...] = 0.0
+    angular_frequency: float | tuple[float, ...] = 0.0
+    phase: float | tuple[float, ...] = 0.0
+    offset: float | tuple[float, ...] = 0.0
+
+    def __post_init__(self):
+        for name in ("amplitude", "angular_frequency", "phase", "offset"):
+            object.__setattr__(self, name, _channel_param(getattr(self, name), name))
+
+    def values(self, t) -> np.ndarray:
+        tt = _times(t)[..., None]
+        a, w = _to_6(self.amplitude), _to_6(self.angular_frequency)
+        p, c = _to_6(self.phase), _to_6(self.offset)
+        return c + a * np.sin(w * tt + p)
+
+    def describe_channel(self, j: int) -> str:
+        c, a, w, p = (_to_6(f)[j] for f in (self.offset, self.amplitude,
+                                             self.angular_frequency, self.phase))
+        return _sine_text(c, [(a, w, p)])
+
+
+@dataclass(frozen=True)
+class SinusoidSumDisturbance(Disturbance):
+    """δ(t) = offset + Σ_k a_k sin(ω_k t + φ_k) (the paper's hybrid disturbances).
+
+    Parameters
+    ----------
+    offset : float or array_like of shape (6,)
+        Constant part, shared or per channel.
+    amplitudes, angular_frequencies : array_like of shape (K,) or (6, K)
+        Amplitudes a_k and angular frequencies ω_k (rad/s) of the K terms, shared by
+        all channels (K,) or per channel (6, K).  A scalar counts as K = 1.
+    phases : float or array_like of shape (K,) or (6, K), optional
+        Phases φ_k in rad; default 0.
+
+    Notes
+    -----
+    The terms are added in the order k = 1..K after the offset, the same order as
+    in :func:`sinusoid_sum_value`, so both give identical floating-point results.
+    K = 0 (empty arrays) is allowed and gives the constant ``offset``.
+    """
+
+    offset: float | tuple[float, ...] = 0.0
+    amplitudes: tuple = ()
+    angular_frequencies: tuple = ()
+    phases: Any = 0.0
+
+    def __post_init__(self):
+        object.__setattr__(self, "offset", _channel_param(self.offset, "offset"))
+        amps = _term_param(self.amplitudes, "amplitudes")
+        freqs = _term_param(self.angular_frequencies, "angular_frequencies")
+        k_a = np.shape(amps)[-1] if np.ndim(amps) else 0
+        phases = self.phases
+        if np.ndim(phases) == 0:
+            phases = np.full(k_a, float(np.asarray(phases, dtype=np.float64)))
+        phases = _term_param(phases, "phases")
+        ks = {np.shape(x)[-1] if len(x) else 0 for x in (amps, freqs, phases)}
+        if len(ks) != 1:
+            raise ValueError(
+                "amplitudes, angular_frequencies and phases must have the same number "
+                f"of terms K, got shapes {np.shape(amps)}, {np.shape(freqs)}, "
+                f"{np.shape(phases)}")
+        object.__setattr__(self, "amplitudes", amps)
+        object.__setattr__(self, "angular_frequencies", freqs)
+        object.__setattr__(self, "phases", phases)
+
+    @property
+    def n_terms(self) -> int:
+        """The number K of sinusoidal terms."""
+        return self.as_arrays()[1].shape[1]
+
+    @property
+    def per_channel(self) -> bool:
+        """True when some parameter differs between channels."""
+        return (not isinstance(self.offset, float)
+                or any(np.ndim(x) == 2 for x in (self.amplitudes,
+                                                 self.angular_frequencies, self.phases)))
+
+    def as_arrays(self) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """Per-channel arrays for :func:`sinusoid_sum_value`.
+
+        Returns
+        -------
+        offset : numpy.ndarray, shape (6,)
+        amplitudes, frequencies, phases : numpy.ndarray, shape (6, K)
+            C-contiguous float64 (new arrays; the disturbance stays immutable).
+        """
+        offset = _to_6(self.offset)
+        out = []
+        for x in (self.amplitudes, self.angular_frequencies, self.phases):
+            arr = np.asarray(x, dtype=np.float64)
+            if arr.ndim == 1:  # shared by the channels: (K,) -> (1, K)
+                arr = arr[None, :]
+            out.append(np.array(np.broadcast_to(arr, (N_CHANNELS, arr.shape[1])),
+                                dtype=np.float64, order="C"))  # writable copy
+        return (offset, out[0], out[1], out[2])
+
+    def values(self, t) -> np.ndarray:
+        tt = _times(t)[..., None]
+        offset, amps, freqs, phases = self.as_arrays()
+        out = np.broadcast_to(offset, tt.shape[:-1] + (N_CHANNELS,)).copy()
+        for k in range(amps.shape[1]):
+            out += amps[:, k] * np.sin(freqs[:, k] * tt + phases[:, k])
+        return out
+
+    def describe_channel(self, j: int) -> str:
+        offset, amps, freqs, phases = self.as_arrays()
+        return _sine_text(offset[j], list(zip(amps[j], freqs[j], phases[j])))
+
+
+@dataclass(frozen=True)
+class ExpressionDisturbance(Disturbance):
+    """δ_j(t) = f(t) on all six channels for a user-given expression f.
+
+    Parameters
+    ----------
+    expression : str or Expression
+        Parsed with :func:`quad_env.expression.parse_expression`; for example
+        ``"5+6*sin(6*pi*t+1)+8*sin(8*pi*t)+6*sin(10*pi*t+2)"``.
+
+    Raises
+    ------
+    ExpressionError
+        When the text is refused, or (from :meth:`values`) when f is not finite.
+    """
+
+    expression: Expression | str = "0"
+
+    def __post_init__(self):
+        object.__setattr__(self, "expression", parse_expression(self.expression))
+
+    def values(self, t) -> np.ndarray:
+        v = np.asarray(self.expression(t), dtype=np.float64)
+        return np.repeat(v[..., None], N_CHANNELS, axis=-1)
+
+    def describe(self) -> str:
+        return self.expression.text
+
+    def describe_channel(self, j: int) -> str:
+        return self.expression.text
+
+
+@dataclass(frozen=True)
+class PerChannelDisturbance(Disturbance):
+    """Channel j of δ(t) taken from the j-th of six disturbances.
+
+    Parameters
+    ----------
+    channels : tuple of six Disturbance
+        ``channels[j].values(t)[..., j]`` is channel j (ẍ, ÿ, z̈, φ̈, θ̈, ψ̈ of (5)).
+    """
+
+    channels: tuple = ()
+
+    def __post_init__(self):
+        channels = tuple(self.channels)
+        if len(channels) != N_CHANNELS:
+            raise ValueError(f"PerChannelDisturbance needs {N_CHANNELS} channels, got "
+                             f"{len(channels)}")
+        for j, ch in enumerate(channels):
+            if not isinstance(ch, Disturbance):
+                raise TypeError(f"channel {j} must be a Disturbance, got "
+                                f"{type(ch).__name__}")
+        object.__setattr__(self, "channels", channels)
+
+    def values(self, t) -> np.ndarray:
+        out = np.empty(np.shape(t) + (N_CHANNELS,), dtype=np.float64)
+        for j, ch in enumerate(self.channels):
+            out[..., j] = ch.values(t)[..., j]
+        return out
+
+    def describe_channel(self, j: int) -> str:
+        return self.channels[j].describe_channel(j)
+
+
+@dataclass(frozen=True)
+class OnsetDisturbance(Disturbance):
+    """δ(t) = ϑ(t - onset_time) · inner(t), switched on at ``onset_time``.
+
+    ϑ is the Heaviside step (ϑ(0) = 1): the disturbance is zero for
+    ``t < onset_time`` and equals ``inner`` for ``t >= onset_time``.  The paper
+    switches its sine and hybrid disturbances on after 2 s (Fig. 11(c)-(d)).
+
+    Parameters
+    ----------
+    inner : Disturbance
+    onset_time : float
+        Finite, in seconds.
+
+    Notes
+    -----
+    ``inner`` is evaluated only at the times ``t >= onset_time``.
+    """
+
+    inner: Disturbance = NoDisturbance()
+    onset_time: float = 0.0
+
+    def __post_init__(self):
+        if not isinstance(self.inner, Disturbance):
+            raise TypeError(f"inner must be a Disturbance, got {type(self.inner).__name__}")
+        if not _is_real_number(self.onset_time) or not math.isfinite(self.onset_time):
+            raise ValueError(f"onset_time must be a finite number, got {self.onset_time!r}")
+        object.__setattr__(self, "onset_time", float(self.onset_time))
+
+    def values(self, t) -> np.ndarray:
+        tt = _times(t)
+        on = tt >= self.onset_time
+        out = np.zeros(tt.shape + (N_CHANNELS,), dtype=np.float64)
+        if on.all():
+            out[...] = self.inner.values(tt)
+        elif on.any():
+            out[on] = self.inner.values(tt[on])
+        return out
+
+    def describe_channel(self, j: int) -> str:
+        return f"heaviside(t - {_fmt(self.onset_time)})*({self.inner.describe_channel(j)})"
+
+
+# ------------------------------------------------------------------- paper's presets
+
+#: The disturbances of Section V (the same δ_j on all six channels).
+PAPER_DISTURBANCES: dict[str, Disturbance] = {
+    "none": NoDisturbance(),
+    "constant": ConstantDisturbance(3.0),
+    "sine": SinusoidSumDisturbance(0.0, (3.0,), (3.0,), (0.0,)),
+    "hybrid": SinusoidSumDisturbance(
+        5.0, (6.0, 8.0, 6.0), (6.0 * math.pi, 8.0 * math.pi, 10.0 * math.pi),
+        (1.0, 0.0, 2.0)),
+    "lissajous-hybrid": SinusoidSumDisturbance(
+        6.0, (2.0, 3.0, 4.0), (3.0 * math.pi, 4.0 * math.pi, 5.0 * math.pi),
+        (1.0, 0.0, 2.0)),
+}
+
+
+def _preset_key(name: str) -> str:
+    return name.strip().lower().replace("_", "-")
+
+
+def paper_disturbance(name: str, onset: float | None = None) -> Disturbance:
+    """One of the paper's disturbances by name, optionally switched on at ``onset``.
+
+    Parameters
+    ----------
+    name : {"none", "constant", "sine", "hybrid", "lissajous-hybrid"}
+        Underscores and upper case are accepted (``"Lissajous_Hybrid"``).
+    onset : float, optional
+        Heaviside switch-on time in s (the paper uses 2 for Fig. 11(c)-(d)).
+
+    Raises
+    ------
+    ValueError
+        For an unknown name or an invalid onset.
+    """
+    key = _preset_key(name)
+    if key not in PAPER_DISTURBANCES:
+        raise ValueError(f"unknown disturbance {name!r}; the paper's are "
+                         f"{', '.join(PAPER_DISTURBANCES)}")
+    return make_disturbance(PAPER_DISTURBANCES[key], onset=onset)
+
+
+# ---------------------------------------------------------------------------- factory
+
+_IDENTIFIER = re.compile(r"[A-Za-z_][A-Za-z0-9_-]*")
+
+
+def _split_channels(body: str) -> list[str]:
+    """Split ``e1, e2, ...`` at top-level commas, else at whitespace."""
+    parts, depth, start = [], 0, 0
+    has_top_comma = False
+    for i, ch in enumerate(body):
+        if ch == "(":
+            depth += 1
+        elif ch == ")":
+            depth -= 1
+        elif ch == "," and depth == 0:
+            parts.append(body[start:i])
+            start = i + 1
+            has_top_comma = True
+    parts.append(body[start:])
+    if not has_top_comma:
+        parts = body.split()
+    return [p.strip() for p in parts]
+
+
+def _from_string(spec: str) -> Disturbance:
+    text = spec.strip()
+    key = _preset_key(text)
+    if key in PAPER_DISTURBANCES:
+        return PAPER_DISTURBANCES[key]
+    if text.startswith("[") and text.endswith("]"):
+        items = _split_channels(text[1:-1])
+        if len(items) != N_CHANNELS or any(not x for x in items):
+            raise ExpressionError(
+                f"a per-channel disturbance needs {N_CHANNELS} comma- or space-separated "
+                f"expressions in brackets, got {len([x for x in items if x])} in "
+                f"{text[:80]!r}")
+        channels = tuple(_from_string(x) for x in items)
+        if all(isinstance(c, (NoDisturbance, ConstantDisturbance)) for c in channels):
+            return ConstantDisturbance(tuple(
+                float(c.values(0.0)[j]) for j, c in enumerate(channels)))
+        return PerChannelDisturbance(channels)
+    try:
+        expr = parse_expression(text)
+    except ExpressionError as exc:
+        if _IDENTIFIER.fullmatch(text):  # most likely a misspelt preset name
+            raise ExpressionError(
+                f"unknown disturbance {text[:80]!r}: not a named disturbance "
+                f"({', '.join(PAPER_DISTURBANCES)}) and not an expression of t ({exc})"
+            ) from None
+        raise
+    if expr.is_constant:
+        value = float(expr(0.0))
+        return NoDisturbance() if value == 0.0 else ConstantDisturbance(value)
+    return ExpressionDisturbance(expr)
+
+
+def make_disturbance(spec: Any = None, onset: float | None = None) -> Disturbance:
+    """Build a disturbance δ(t) for model (5) from a loose specification.
+
+    Parameters
+    ----------
+    spec : Disturbance, None, number, array_like of 6 numbers, sequence of 6 specs, \
+Expression or str
+        * a :class:`Disturbance`: returned as is;
+        * ``None``, ``"none"``, ``0``, ``"0"``: :class:`NoDisturbance`;
+        * a number: :class:`ConstantDisturbance` on all six channels;
+          six numbers: one constant per channel;
+        * a sequence of six other specs: :class:`PerChannelDisturbance`;
+        * a name of :data:`PAPER_DISTURBANCES` (``"constant"``, ``"sine"``,
+          ``"hybrid"``, ``"lissajous-hybrid"``);
+        * ``"[e1, e2, e3, e4, e5, e6]"``: six expressions (or names), one per channel,
+          separated by top-level commas or by whitespace;
+        * any other string (or an :class:`Expression`): an expression of ``t``
+          (see :mod:`quad_env.expression`) applied to all six channels, e.g.
+          ``"5+6*sin(6*pi*t+1)+8*sin(8*pi*t)+6*sin(10*pi*t+2)"``.  An expression
+          that does not depend on ``t`` gives a :class:`ConstantDisturbance`.
+    onset : float, optional
+        When given, the result is wrapped in :class:`OnsetDisturbance` (ϑ(t - onset),
+        as in Fig. 11(c)-(d)); must be finite and >= 0.  Zero stays
+        :class:`NoDisturbance`.
+
+    Returns
+    -------
+    Disturbance
+
+    Raises
+    ------
+    ExpressionError
+        (a ValueError) when an expression is refused, with the parser's message.
+    ValueError
+        For an invalid onset or a malformed numeric spec.
+    TypeError
+        For a spec of an unsupported type.
+    """
+    if onset is not None:
+        onset = _check_onset(onset)
+    dist = _make(spec)
+    if onset is None or isinstance(dist, NoDisturbance):
+        return dist
+    return OnsetDisturbance(dist, onset)
+
+
+def _make(spec: Any) -> Disturbance:
+    if isinstance(spec, Disturbance):
+        return spec
+    if spec is None:
+        return NoDisturbance()
+    if isinstance(spec, Expression):
+        return _from_string(spec.text)
+    if isinstance(spec, str):
+        return _from_string(spec)
+    if isinstance(spec, bool):
+        raise TypeError("a disturbance cannot be given as a bool")
+    if _is_real_number(spec) or isinstance(spec, np.ndarray) and spec.ndim == 0:
+        value = float(spec)
+        if not math.isfinite(value):
+            raise ValueError(f"a constant disturbance must be finite, got {value}")
+        return NoDisturbance() if value == 0.0 else ConstantDisturbance(value)
+    if isinstance(spec, (Sequence, np.ndarray)):
+        items = list(spec)
+        if len(items) != N_CHANNELS:
+            raise ValueError(f"a per-channel disturbance needs {N_CHANNELS} entries, got "
+                             f"{len(items)}")
+        if all(_is_real_number(x) for x in items):
+            return ConstantDisturbance(tuple(float(x) for x in items))
+        return PerChannelDisturbance(tuple(_make(x) for x in items))
+    raise TypeError(f"cannot make a disturbance from {type(spec).__name__}")
+
+
+# ------------------------------------------------------ compiled sinusoid-sum evaluation
+
+def _pad_terms(rows: list[list[tuple[float, float, float]]]) -> tuple[np.ndarray, ...]:
+    k = max((len(r) for r in rows), default=0)
+    arrs = np.zeros((3, N_CHANNELS, k))
+    for j, r in enumerate(rows):
+        for i, term in enumerate(r):
+            arrs[:, j, i] = term
+    return arrs[0], arrs[1], arrs[2]
+
+
+def _sum_from_rows(offset: np.ndarray, rows) -> SinusoidSumDisturbance:
+    a, w, p = _pad_terms(rows)
+    return SinusoidSumDisturbance(offset, a, w, p)
+
+
+def to_sinusoid_sum(d: Disturbance) -> tuple[SinusoidSumDisturbance, float] | None:
+    """Convert a disturbance of the sinusoid family to arrays-ready form.
+
+    Parameters
+    ----------
+    d : Disturbance
+        :class:`NoDisturbance`, :class:`ConstantDisturbance`,
+        :class:`SinusoidDisturbance`, :class:`SinusoidSumDisturbance`, an
+        :class:`ExpressionDisturbance` whose expression is an affine sum of sines and
+        cosines (:meth:`Expression.sinusoid_terms`), a :class:`PerChannelDisturbance`
+        of those, or an :class:`OnsetDisturbance` of any of these.
+
+    Returns
+    -------
+    (SinusoidSumDisturbance, float) or None
+        The equivalent sum of sinusoids and the onset time (``-inf`` when the
+        disturbance is always on; nested onsets give the latest one); None when
+        ``d`` is not of the sinusoid family (then evaluate ``d.values`` in Python).
+        Pass ``onset, *s.as_arrays()`` to :func:`sinusoid_sum_value`.
+    """
+    if isinstance(d, SinusoidSumDisturbance):
+        return d, -math.inf
+    if isinstance(d, NoDisturbance):
+        return SinusoidSumDisturbance(0.0, (), (), ()), -math.inf
+    if isinstance(d, ConstantDisturbance):
+        return SinusoidSumDisturbance(d.value, (), (), ()), -math.inf
+    if isinstance(d, SinusoidDisturbance):
+        a, w = _to_6(d.amplitude), _to_6(d.angular_frequency)
+        p = _to_6(d.phase)
+        if all(isinstance(x, float) for x in (d.amplitude, d.angular_frequency, d.phase)):
+            return SinusoidSumDisturbance(d.offset, (a[0],), (w[0],), (p[0],)), -math.inf
+        return (SinusoidSumDisturbance(d.offset, a[:, None], w[:, None], p[:, None]),
+                -math.inf)
+    if isinstance(d, ExpressionDisturbance):
+        terms = d.expression.sinusoid_terms()
+        if terms is None:
+            return None
+        offset, sines = terms
+        return (SinusoidSumDisturbance(offset, [x[0] for x in sines],
+                                       [x[1] for x in sines], [x[2] for x in sines]),
+                -math.inf)
+    if isinstance(d, OnsetDisturbance):
+        inner = to_sinusoid_sum(d.inner)
+        if inner is None:
+            return None
+        return inner[0], max(inner[1], d.onset_time)
+    if isinstance(d, PerChannelDisturbance):
+        offset = np.zeros(N_CHANNELS)
+        rows = []
+        onsets = set()
+        for j, ch in enumerate(d.channels):
+            conv = to_sinusoid_sum(ch)
+            if conv is None:
+                return None
+            s, on = conv
+            if not isinstance(ch, NoDisturbance):
+                onsets.add(on)
+            c, a, w, p = s.as_arrays()
+            offset[j] = c[j]
+            rows.append(list(zip(a[j], w[j], p[j])))
+        if len(onsets) > 1:
+            return None  # one onset per kernel call: channels switched on at different times
+        return _sum_from_rows(offset, rows), (onsets.pop() if onsets else -math.inf)
+    return None
+
+
+@numba.njit(cache=True, fastmath=False)
+def sinusoid_sum_value(t, onset, offset, amplitudes, frequencies, phases, out):
+    """δ(t) of a sum of sinusoids at one time, for compiled simulation loops.
+
+    Writes ``out[j] = ϑ(t - onset) (offset[j] + Σ_k a[j,k] sin(ω[j,k] t + φ[j,k]))``
+    (the disturbance entering Γ̇2 of eq. (5)), with ϑ(0) = 1.
+
+    Parameters
+    ----------
+    t : float
+        Time in s.
+    onset : float
+        Switch-on time (``-inf`` for always on), see :func:`to_sinusoid_sum`.
+    offset : ndarray, shape (6,)
+    amplitudes, frequencies, phases : ndarray, shape (6, K)
+        From :meth:`SinusoidSumDisturbance.as_arrays`.
+    out : ndarray, shape (6,)
+        Output, overwritten.
+    """
+    n = offset.shape[0]
+    if not (t >= onset):
+        for j in range(n):
+            out[j] = 0.0
+        return
+    k_terms = amplitudes.shape[1]
+    for j in range(n):
+        acc = offset[j]
+        for k in range(k_terms):
+            acc += amplitudes[j, k] * math.sin(frequencies[j, k] * t + phases[j, k])
+        out[j] = acc
+
+
+# ------------------------------------------------------------------ random disturbances
+
+def _check_range(r, name: str, lower: float | None = None) -> tuple[float, float]:
+    try:
+        lo, hi = (float(x) for x in r)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name} must be a pair (low, high), got {r!r}") from None
+    if not (math.isfinite(lo) and math.isfinite(hi)) or lo > hi:
+        raise ValueError(f"{name} must be finite with low <= high, got {r!r}")
+    if lower is not None and lo < lower:
+        raise ValueError(f"{name} must be >= {lower}, got {r!r}")
+    return lo, hi
+
+
+def sample_hybrid_disturbance(
+    rng: np.random.Generator,
+    offset_range: tuple[float, float] = (0.0, 6.0),
+    amplitude_range: tuple[float, float] = (0.0, 8.0),
+    frequency_range_hz: tuple[float, float] = (0.5, 5.0),
+    n_terms: int = 3,
+    per_channel: bool = False,
+) -> SinusoidSumDisturbance:
+    """Draw a random hybrid disturbance offset + Σ_k a_k sin(2π f_k t + φ_k).
+
+    The defaults resemble the paper's hybrid disturbances (offsets 5 and 6, amplitudes
+    2 to 8, frequencies 1.5 to 5 Hz, phases 0 to 2 rad).
+
+    Parameters
+    ----------
+    rng : numpy.random.Generator
+        Source of randomness; the same generator state gives the same disturbance.
+    offset_range : (float, float), default (0, 6)
+        Uniform range of the offset.
+    amplitude_range : (float, float), default (0, 8)
+        Uniform range of each amplitude a_k.
+    frequency_range_hz : (float, float), default (0.5, 5)
+        Uniform range of each frequency f_k in Hz (ω_k = 2π f_k); must be >= 0.
+    n_terms : int, default 3
+        Number K >= 0 of sinusoidal terms.
+    per_channel : bool, default False
+        False: one draw shared by the six channels (as in the paper); True: an
+        independent draw per channel (offset (6,), terms (6, K)).
+
+    Returns
+    -------
+    SinusoidSumDisturbance
+
+    Notes
+    -----
+    Draw order (fixed, for reproducibility): offset(s), amplitudes, frequencies,
+    phases (uniform in [0, 2π)).
+    """
+    if not isinstance(rng, np.random.Generator):
+        raise TypeError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
+    lo_c, hi_c = _check_range(offset_range, "offset_range")
+    lo_a, hi_a = _check_range(amplitude_range, "amplitude_range")
+    lo_f, hi_f = _check_range(frequency_range_hz, "frequency_range_hz", lower=0.0)
+    if isinstance(n_terms, bool) or not isinstance(n_terms, numbers.Integral) or n_terms < 0:
+        raise ValueError(f"n_terms must be an integer >= 0, got {n_terms!r}")
+    n_terms = int(n_terms)
+    shape = (N_CHANNELS, n_terms) if per_channel else (n_terms,)
+    offset = rng.uniform(lo_c, hi_c, size=N_CHANNELS if per_channel else None)
+    amps = rng.uniform(lo_a, hi_a, size=shape)
+    freqs = 2.0 * math.pi * rng.uniform(lo_f, hi_f, size=shape)
+    phases = rng.uniform(0.0, 2.0 * math.pi, size=shape)
+    return SinusoidSumDisturbance(offset, amps, freqs, phases)
