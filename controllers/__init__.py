@@ -1,5 +1,7 @@
 """Controllers of the paper: ARPTNSMC (18), its constant-gain ablation, CNTSMC and FTRZNN."""
 
+import quad_env._numba_cache  # noqa: F401  (before any kernel is compiled)
+
 from controllers.arptnsmc import ARPTNSMC, arptnsmc_constant
 from controllers.base import Controller, SingularInputGainError
 from controllers.cntsmc import CNTSMC

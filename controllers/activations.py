@@ -13,7 +13,11 @@ import math
 import numba
 import numpy as np
 
-jit = numba.njit(cache=True, nogil=True)
+from controllers.vecmath import fast_asin, fast_exp, fast_log
+
+# Inlined and with numpy's error model (no zero-division checks), so that loops over a
+# block of drones vectorise; fast_exp/fast_log/fast_asin are vectorisable ~1 ulp versions.
+jit = numba.njit(cache=True, nogil=True, inline="always", error_model="numpy")
 
 
 def predefined_time_constant(alpha: float, beta: float) -> float:
@@ -41,18 +45,15 @@ def abs_pow(a, exponent):
     """|a|^exponent for a >= 0 with the common exponent 2 special-cased."""
     if exponent == 2.0:
         return a * a
-    if a == 0.0:
-        return 0.0
-    return math.exp(exponent * math.log(a))
+    if exponent == 1.0:
+        return a
+    value = fast_exp(exponent * fast_log(max(a, 1e-300)))
+    return value if a > 0.0 else 0.0
 
 
 @jit
 def sign(x):
-    if x > 0.0:
-        return 1.0
-    if x < 0.0:
-        return -1.0
-    return 0.0
+    return (1.0 if x > 0.0 else 0.0) - (1.0 if x < 0.0 else 0.0)
 
 
 @jit
@@ -62,7 +63,7 @@ def dynamic_gain(xi, mu):
     rho lies in [1, exp(mu pi / 2)); rho(0) = 1.
     """
     a = abs(xi)
-    return math.exp(mu * math.asin(a / (1.0 + a)))
+    return fast_exp(mu * fast_asin(a / (1.0 + a)))
 
 
 @jit
@@ -83,6 +84,18 @@ def p2_slope_scalar(xi, tp, alpha, beta, lam, eps1, iota1, iota2):
     if a > eps1:
         return k * (alpha * abs_pow(a, alpha - 1.0) + beta * abs_pow(a, beta) / a)
     return k * (iota1 + 2.0 * iota2 * a)
+
+
+@jit
+def p2_with_slope(xi, tp, alpha, beta, lam, eps1, iota1, iota2):
+    """(p2(xi), p2'(xi)) of (12) together, sharing the powers of |xi|."""
+    a = abs(xi)
+    k = 2.0 * lam / tp
+    if a > eps1:
+        pa = abs_pow(a, alpha)
+        pb = abs_pow(a, beta)
+        return k * (pa + pb) * sign(xi), k * (alpha * pa + beta * pb) / a
+    return k * (iota1 * xi + iota2 * xi * a), k * (iota1 + 2.0 * iota2 * a)
 
 
 @jit
@@ -115,7 +128,7 @@ def p3_slope_scalar(e, ratio, eps2, l1, l2):
 # --------------------------------------------------------------------------------------
 # Vectorised wrappers (numpy in, numpy out)
 # --------------------------------------------------------------------------------------
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _map_p2(x, out, tp, alpha, beta, lam, eps1, iota1, iota2, slope):
     for i in range(x.size):
         if slope:
@@ -124,19 +137,19 @@ def _map_p2(x, out, tp, alpha, beta, lam, eps1, iota1, iota2, slope):
             out[i] = p2_scalar(x[i], tp, alpha, beta, lam, eps1, iota1, iota2)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _map_p1(x, fuzzy, out, tp, alpha, beta, lam, mu):
     for i in range(x.size):
         out[i] = p1_scalar(x[i], fuzzy[i], tp, alpha, beta, lam, mu)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _map_rho(x, out, mu):
     for i in range(x.size):
         out[i] = dynamic_gain(x[i], mu)
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _map_p3(x, out, ratio, eps2, l1, l2, slope):
     for i in range(x.size):
         if slope:

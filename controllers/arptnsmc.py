@@ -46,13 +46,20 @@ A_DERIVATIVE = 10
 A_FUZZY = 11
 A_SIZE = A_FUZZY + FZ_SIZE
 
-# State layout: integral I (6), previous s (6), previous v (6), has-previous flag, Omega_bar.
+# State layout: integral I (6), previous s (6), previous v (6), has-previous flag, Omega_bar,
+# then per-step scratch of the kernel (overwritten every step, carries no information).
 AS_INTEGRAL = 0
 AS_PREV_S = 6
 AS_PREV_V = 12
 AS_HAS_PREV = 18
 AS_OMEGA_BAR = 19
-AS_SIZE = 20
+AS_XI = 20        # scratch: s_1..s_6, v_1..v_6
+AS_XI_DOT = 32    # scratch: their derivative estimates
+AS_GAIN = 44      # scratch: varrho, then P1(xi)
+AS_SLOPE = 56     # scratch: dp2/deps
+AS_DRIFT = 62     # scratch: Q(Gamma_2)
+AS_TILT = 68      # scratch: cos(phi) cos(theta)
+AS_SIZE = 69
 
 DERIVATIVE_MODES = {"difference": 0, "designed": 1}
 
@@ -129,22 +136,71 @@ def arptnsmc_constant(c3: float = 3.0, **kwargs) -> ARPTNSMC:
 
 
 # --------------------------------------------------------------------------------------
-# Compiled kernel: one control step for one drone
+# Compiled kernels
 # --------------------------------------------------------------------------------------
+import math  # noqa: E402
+
 import numba  # noqa: E402
 
-from controllers.activations import p1_scalar, p2_scalar, p2_slope_scalar  # noqa: E402
+from controllers.activations import p1_scalar, p2_with_slope  # noqa: E402
 from controllers.fuzzy import fuzzy_gain_scalar  # noqa: E402
-from quad_env.model import SINGULAR_TOLERANCE, drift_into, input_gain_into, omega_bar_from_input  # noqa: E402
+from quad_env.model import (SINGULAR_TOLERANCE, drift_block, drift_into, omega_bar_block,  # noqa: E402
+                            omega_bar_from_input)
 
 
-@numba.njit(cache=True, nogil=True)
-def arptnsmc_step(cp, pn, x, ref, cs, dt, u, s_out, q, g):
-    """Control law (18) for one drone. ``q``, ``g`` are (6,) scratch. Returns a status."""
-    tilt = input_gain_into(pn, x[3], x[4], g)
-    if abs(tilt) < SINGULAR_TOLERANCE:
-        return 2
-    drift_into(pn, x[6:12], cs[AS_OMEGA_BAR], q)
+inline = numba.njit(cache=True, nogil=True, inline="always", error_model="numpy")
+
+
+# The law (18) channel by channel, as small inlined pieces shared by the block kernel
+# (loops over drones, vectorised) and the per-drone kernel (loops over channels).
+@inline
+def _sliding_variable(e, de, tp, alpha, beta, lam, eps1, iota1, iota2):
+    """s = eps' + p2(eps) of (15) and the slope dp2/deps, for one channel."""
+    p2e, slope = p2_with_slope(e, tp, alpha, beta, lam, eps1, iota1, iota2)
+    return de + p2e, slope
+
+
+@inline
+def _derivative_estimate(xi, prev, has_prev, inv_dt):
+    """Backward difference of xi over the last control period (0 at the first step)."""
+    return (xi - prev) * inv_dt if has_prev > 0.5 else 0.0
+
+
+@inline
+def _designed_derivative(xi, v, is_s, tp, alpha, beta, lam, mu):
+    """Designed flow with varrho = 0: s' = -P1(s) - P1(v), v' = -P1(v)."""
+    p1v0 = p1_scalar(v, 0.0, tp, alpha, beta, lam, mu)
+    return -p1v0 - (p1_scalar(xi, 0.0, tp, alpha, beta, lam, mu) if is_s else 0.0)
+
+
+@inline
+def _command(slope, de, p1s, p1v, q, ref_acc, inverse_gain):
+    """u_j of (18): G^-1 (-dP2/deps eps' - P1(s) - Q + Gamma_d'' - P1(v))."""
+    return (-slope * de - p1s - q + ref_acc - p1v) * inverse_gain
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def arptnsmc_block(cp, pn, X, REF, CS, dt, U, S):
+    """Control law (18) for a block of B drones stored lane-wise (structure of arrays).
+
+    Parameters
+    ----------
+    cp : (A_SIZE,) parameter vector; pn : (16,) nominal plant parameters.
+    X : (12, B) states, REF : (18, B) [Gamma_d; Gamma_d'; Gamma_d''], CS : (AS_SIZE, B)
+        controller states (updated), U, S : (6, B) outputs u and s.
+
+    Returns
+    -------
+    int
+        0, or 2 if G(Gamma_1) is singular for some lane (its u is then not finite).
+
+    Notes
+    -----
+    Every loop runs over the lanes b, so the compiler vectorises it (SIMD). It performs the
+    same operations as the per-drone kernel :func:`arptnsmc_step`, so both give identical
+    numbers (tested).
+    """
+    n = X.shape[1]
     tp = cp[A_TP]
     alpha = cp[A_ALPHA]
     beta = cp[A_BETA]
@@ -156,38 +212,115 @@ def arptnsmc_step(cp, pn, x, ref, cs, dt, u, s_out, q, g):
     use_fuzzy = cp[A_USE_FUZZY] > 0.5
     c3 = cp[A_C3]
     designed = cp[A_DERIVATIVE] > 0.5
-    has_prev = cs[AS_HAS_PREV] > 0.5
     table = cp[A_FUZZY:]
+    inv_dt = 1.0 / dt
+    status = 0
+    tilt = CS[AS_TILT]
+    for b in range(n):
+        tilt[b] = math.cos(X[3, b]) * math.cos(X[4, b])
+    for b in range(n):
+        if abs(tilt[b]) < SINGULAR_TOLERANCE:
+            status = 2
+    drift_block(pn, X, CS[AS_OMEGA_BAR], CS[AS_DRIFT:AS_DRIFT + 6])
     for j in range(6):
-        e = x[j] - ref[j]
-        de = x[6 + j] - ref[6 + j]
-        s = de + p2_scalar(e, tp, alpha, beta, lam, eps1, iota1, iota2)
-        v = s + cs[AS_INTEGRAL + j]
-        if use_fuzzy:
-            if designed:
-                p1v0 = p1_scalar(v, 0.0, tp, alpha, beta, lam, mu)
-                ds = -p1_scalar(s, 0.0, tp, alpha, beta, lam, mu) - p1v0
-                dv = -p1v0
-            elif has_prev:
-                ds = (s - cs[AS_PREV_S + j]) / dt
-                dv = (v - cs[AS_PREV_V + j]) / dt
-            else:
-                ds = 0.0
-                dv = 0.0
-            gain_s = fuzzy_gain_scalar(s, ds, table)
-            gain_v = fuzzy_gain_scalar(v, dv, table)
+        xs = CS[AS_XI + j]
+        xv = CS[AS_XI + 6 + j]
+        slope = CS[AS_SLOPE + j]
+        integral = CS[AS_INTEGRAL + j]
+        for b in range(n):
+            xs[b], slope[b] = _sliding_variable(X[j, b] - REF[j, b], X[6 + j, b] - REF[6 + j, b],
+                                                tp, alpha, beta, lam, eps1, iota1, iota2)
+            xv[b] = xs[b] + integral[b]
+    for k in range(12):
+        xi = CS[AS_XI + k]
+        gain = CS[AS_GAIN + k]
+        if not use_fuzzy:
+            for b in range(n):
+                gain[b] = c3
+            continue
+        xi_dot = CS[AS_XI_DOT + k]
+        if designed:
+            v = CS[AS_XI + 6 + (k % 6)]
+            for b in range(n):
+                xi_dot[b] = _designed_derivative(xi[b], v[b], k < 6, tp, alpha, beta, lam, mu)
         else:
+            prev = CS[AS_PREV_S + k]  # AS_PREV_V follows AS_PREV_S: rows k = 0..11
+            has_prev = CS[AS_HAS_PREV]
+            for b in range(n):
+                xi_dot[b] = _derivative_estimate(xi[b], prev[b], has_prev[b], inv_dt)
+        for b in range(n):
+            gain[b] = fuzzy_gain_scalar(xi[b], xi_dot[b], table)
+    for k in range(12):
+        xi = CS[AS_XI + k]
+        gain = CS[AS_GAIN + k]
+        for b in range(n):
+            gain[b] = p1_scalar(xi[b], gain[b], tp, alpha, beta, lam, mu)  # now P1(xi_k)
+    m = pn[0]
+    inverse_gain = (m, m, m, pn[2], pn[3], pn[4])  # G^-1 = diag(m, m, m / tilt, J_x, J_y, J_z)
+    for j in range(6):
+        p1s = CS[AS_GAIN + j]
+        p1v = CS[AS_GAIN + 6 + j]
+        slope = CS[AS_SLOPE + j]
+        q = CS[AS_DRIFT + j]
+        xs = CS[AS_XI + j]
+        for b in range(n):
+            factor = inverse_gain[j] / tilt[b] if j == 2 else inverse_gain[j]
+            U[j, b] = _command(slope[b], X[6 + j, b] - REF[6 + j, b], p1s[b], p1v[b], q[b], REF[12 + j, b], factor)
+            S[j, b] = xs[b]
+            CS[AS_INTEGRAL + j, b] += dt * p1s[b]
+            CS[AS_PREV_S + j, b] = xs[b]
+            CS[AS_PREV_V + j, b] = CS[AS_XI + 6 + j, b]
+    for b in range(n):
+        CS[AS_HAS_PREV, b] = 1.0
+    omega_bar_block(pn, U, CS[AS_OMEGA_BAR])
+    return status
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def arptnsmc_step(cp, pn, x, ref, cs, dt, u, s_out, q, g):
+    """Control law (18) for one drone, channel by channel (same operations as the block
+    kernel). ``q`` is (6,) scratch; ``g`` is unused. Returns a status (0, or 2 if singular)."""
+    tp = cp[A_TP]
+    alpha = cp[A_ALPHA]
+    beta = cp[A_BETA]
+    mu = cp[A_MU]
+    lam = cp[A_LAMBDA]
+    eps1 = cp[A_EPS1]
+    iota1 = cp[A_IOTA1]
+    iota2 = cp[A_IOTA2]
+    use_fuzzy = cp[A_USE_FUZZY] > 0.5
+    c3 = cp[A_C3]
+    designed = cp[A_DERIVATIVE] > 0.5
+    table = cp[A_FUZZY:]
+    inv_dt = 1.0 / dt
+    tilt = math.cos(x[3]) * math.cos(x[4])
+    status = 2 if abs(tilt) < SINGULAR_TOLERANCE else 0
+    drift_into(pn, x[6:12], cs[AS_OMEGA_BAR], q)
+    m = pn[0]
+    inverse_gain = (m, m, m / tilt, pn[2], pn[3], pn[4])
+    for j in range(6):
+        de = x[6 + j] - ref[6 + j]
+        s, slope = _sliding_variable(x[j] - ref[j], de, tp, alpha, beta, lam, eps1, iota1, iota2)
+        v = s + cs[AS_INTEGRAL + j]
+        if not use_fuzzy:
             gain_s = c3
             gain_v = c3
+        else:
+            if designed:
+                ds = _designed_derivative(s, v, True, tp, alpha, beta, lam, mu)
+                dv = _designed_derivative(v, v, False, tp, alpha, beta, lam, mu)
+            else:
+                ds = _derivative_estimate(s, cs[AS_PREV_S + j], cs[AS_HAS_PREV], inv_dt)
+                dv = _derivative_estimate(v, cs[AS_PREV_V + j], cs[AS_HAS_PREV], inv_dt)
+            gain_s = fuzzy_gain_scalar(s, ds, table)
+            gain_v = fuzzy_gain_scalar(v, dv, table)
         p1s = p1_scalar(s, gain_s, tp, alpha, beta, lam, mu)
         p1v = p1_scalar(v, gain_v, tp, alpha, beta, lam, mu)
-        a = (-p2_slope_scalar(e, tp, alpha, beta, lam, eps1, iota1, iota2) * de
-             - p1s - q[j] + ref[12 + j] - p1v)
-        u[j] = a / g[j]
+        u[j] = _command(slope, de, p1s, p1v, q[j], ref[12 + j], inverse_gain[j])
         s_out[j] = s
         cs[AS_INTEGRAL + j] += dt * p1s
         cs[AS_PREV_S + j] = s
         cs[AS_PREV_V + j] = v
     cs[AS_HAS_PREV] = 1.0
     cs[AS_OMEGA_BAR] = omega_bar_from_input(pn, u)
-    return 0
+    return status

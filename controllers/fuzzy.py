@@ -10,8 +10,11 @@ otherwise), weighted-average ("wtaver") defuzzification
 Open points decided here (see NOTES.md)
 ---------------------------------------
 * The membership parameters (o1, o2) are drawn in Fig. 2 only. The defaults below place
-  chi_1's sets on [0, 1] and chi_2's on [0, 5], the ranges |s| and |s'| take in the
-  paper's experiments; they are fields of :class:`FuzzyGainConfig`.
+  chi_1's four sets evenly on [0, 1] (centers 0, 1/3, 2/3, 1, width 0.15) and chi_2's
+  three evenly on [0, 5] (centers 0, 2.5, 5, width 1), the ranges |s| and |s'| take in
+  the paper's experiments; they are fields of :class:`FuzzyGainConfig`. Evenly spaced
+  sets of one width are computed with two exponentials per input (exactly the same
+  Gaussians, factored); other layouts take the general path.
 * For inputs beyond the universe every Gaussian weight underflows (0/0). The memberships
   are evaluated on the inputs clipped to the universe ``[0, chi1_max]``,
   ``[0, chi2_max]``; the rule consequents use the raw inputs, so varrho keeps growing
@@ -26,6 +29,8 @@ from dataclasses import dataclass, field
 import numba
 import numpy as np
 
+from controllers.vecmath import fast_exp
+
 # Layout of the packed table used by the compiled kernel.
 FZ_CHI1_CENTERS = 0   # AZ, PS, PM, PL
 FZ_CHI1_WIDTHS = 4
@@ -35,7 +40,16 @@ FZ_CHI1_MAX = 14
 FZ_CHI2_MAX = 15
 FZ_BASE1 = 16         # 12 rules x (a, b)
 FZ_BASE2 = 40
-FZ_SIZE = 64
+FZ_CHI1_COEF = 64     # -1 / (2 o2^2) of each chi_1 set (precomputed)
+FZ_CHI2_COEF = 68     # -1 / (2 o2^2) of each chi_2 set
+# Fast path for equally spaced centers with one common width (the defaults): with
+# d = chi - o_0, M_i = exp(k d^2) * exp(-2 k i D d) * exp(k i^2 D^2), two exponentials per
+# input instead of one per set. Entries: flag, o_0, k, -2 k D, then exp(k i^2 D^2), i >= 1.
+FZ_UNIFORM1 = 71      # flag, o_0, k, -2kD, K1, K2, K3
+FZ_UNIFORM2 = 78      # flag, o_0, k, -2kD, K1, K2
+FZ_MEAN1 = 84         # mean (a, b) of rule base 1 (the equal-weight fallback)
+FZ_MEAN2 = 86         # mean (a, b) of rule base 2
+FZ_SIZE = 88
 
 # Rule q (0-based) reads "chi_1 is CHI1_SET[q] and chi_2 is CHI2_SET[q]", in the paper's
 # order R1..R12: (PL,PL), (PL,PM), (PL,PS), (PM,PL), ..., (AZ,PS).
@@ -75,10 +89,10 @@ class FuzzyGainConfig:
         Consequents of the paper's two rule bases.
     """
 
-    chi1_centers: tuple = (0.0, 0.2, 0.5, 1.0)
-    chi1_widths: tuple = (0.05, 0.1, 0.15, 0.25)
+    chi1_centers: tuple = (0.0, 1.0 / 3.0, 2.0 / 3.0, 1.0)
+    chi1_widths: tuple = (0.15, 0.15, 0.15, 0.15)
     chi2_centers: tuple = (0.0, 2.5, 5.0)
-    chi2_widths: tuple = (1.0, 1.0, 1.5)
+    chi2_widths: tuple = (1.0, 1.0, 1.0)
     chi1_max: float = 1.0
     chi2_max: float = 5.0
     rule_base_1: tuple = field(default=PAPER_RULE_BASE_1)
@@ -109,6 +123,12 @@ class FuzzyGainConfig:
         t[FZ_CHI2_MAX] = self.chi2_max
         t[FZ_BASE1:FZ_BASE1 + 24] = np.asarray(self.rule_base_1, dtype=float).reshape(-1)
         t[FZ_BASE2:FZ_BASE2 + 24] = np.asarray(self.rule_base_2, dtype=float).reshape(-1)
+        t[FZ_CHI1_COEF:FZ_CHI1_COEF + 4] = -0.5 / np.asarray(self.chi1_widths, dtype=float) ** 2
+        t[FZ_CHI2_COEF:FZ_CHI2_COEF + 3] = -0.5 / np.asarray(self.chi2_widths, dtype=float) ** 2
+        t[FZ_UNIFORM1:FZ_UNIFORM1 + 7] = _uniform_entries(self.chi1_centers, self.chi1_widths, self.chi1_max)
+        t[FZ_UNIFORM2:FZ_UNIFORM2 + 6] = _uniform_entries(self.chi2_centers, self.chi2_widths, self.chi2_max)
+        t[FZ_MEAN1:FZ_MEAN1 + 2] = np.mean(np.asarray(self.rule_base_1, dtype=float), axis=0)
+        t[FZ_MEAN2:FZ_MEAN2 + 2] = np.mean(np.asarray(self.rule_base_2, dtype=float), axis=0)
         return t
 
     def memberships(self, chi, which: int = 1) -> np.ndarray:
@@ -122,50 +142,106 @@ class FuzzyGainConfig:
         return np.exp(-((c - centers) ** 2) / (2.0 * widths ** 2))
 
 
-@numba.njit(cache=True, nogil=True)
-def _gauss(x, center, width):
+def _uniform_entries(centers, widths, top) -> np.ndarray:
+    """Table entries of the fast path (flag 0 where the sets are not uniform, or where the
+    factored exponentials could overflow on the universe [0, top])."""
+    c = np.asarray(centers, dtype=float)
+    w = np.asarray(widths, dtype=float)
+    out = np.zeros(4 + c.size - 1)
+    step = c[1] - c[0]
+    k = -0.5 / w[0] ** 2
+    d_max = max(abs(0.0 - c[0]), abs(top - c[0]))
+    uniform = (np.allclose(np.diff(c), step, rtol=1e-12, atol=1e-15) and np.all(w == w[0]) and step > 0
+               and abs(k) * d_max ** 2 < 600.0 and 2.0 * abs(k) * (c.size - 1) * step * d_max < 600.0)
+    if uniform:
+        out[0] = 1.0
+        out[1] = c[0]
+        out[2] = k
+        out[3] = -2.0 * k * step
+        out[4:] = np.exp(k * (np.arange(1, c.size) * step) ** 2)
+    return out
+
+
+kernel = numba.njit(cache=True, nogil=True, inline="always", error_model="numpy")
+
+
+@kernel
+def _gauss(x, center, coefficient):
     d = x - center
-    return np.exp(-d * d / (2.0 * width * width))
+    return fast_exp(coefficient * d * d)
 
 
-@numba.njit(cache=True, nogil=True)
+@kernel
+def _rule_row(m2_pl, m2_pm, m2_ps, table, q):
+    """Sums over chi_2's sets of one chi_1 row: (sum_j m2_j a_ij, sum_j m2_j b_ij)."""
+    a = m2_pl * table[q] + m2_pm * table[q + 2] + m2_ps * table[q + 4]
+    b = m2_pl * table[q + 1] + m2_pm * table[q + 3] + m2_ps * table[q + 5]
+    return a, b
+
+
+@kernel
+def _rule_sums(m1_pl, m1_pm, m1_ps, m1_az, m2_pl, m2_pm, m2_ps, table, base):
+    """sum_ij M_i M_j a_ij and sum_ij M_i M_j b_ij over the twelve rules of one base."""
+    # rows in the paper's order: chi_1 = PL (rules 1-3), PM (4-6), PS (7-9), AZ (10-12)
+    a_pl, b_pl = _rule_row(m2_pl, m2_pm, m2_ps, table, base)
+    a_pm, b_pm = _rule_row(m2_pl, m2_pm, m2_ps, table, base + 6)
+    a_ps, b_ps = _rule_row(m2_pl, m2_pm, m2_ps, table, base + 12)
+    a_az, b_az = _rule_row(m2_pl, m2_pm, m2_ps, table, base + 18)
+    return (m1_pl * a_pl + m1_pm * a_pm + m1_ps * a_ps + m1_az * a_az,
+            m1_pl * b_pl + m1_pm * b_pm + m1_ps * b_ps + m1_az * b_az)
+
+
+@kernel
 def fuzzy_gain_scalar(xi, xi_dot, table):
-    """varrho(chi_1 = |xi|, chi_2 = |xi'|) of the TSFLS, for one channel."""
+    """varrho(chi_1 = |xi|, chi_2 = |xi'|) of the TSFLS, for one channel.
+
+    The product weights w_ij = M_i(chi_1) M_j(chi_2) make the wtaver denominator separable,
+    sum_ij w_ij = (sum_i M_i)(sum_j M_j). Written without data-dependent branches (both
+    rule bases are summed, then selected) so that a loop over drones vectorises.
+    """
     chi1 = abs(xi)
     chi2 = abs(xi_dot)
     c1 = min(chi1, table[FZ_CHI1_MAX])
     c2 = min(chi2, table[FZ_CHI2_MAX])
-    # chi_1 sets indexed from PL (0) down to AZ (3) to match the rule order.
-    m1 = (_gauss(c1, table[FZ_CHI1_CENTERS + 3], table[FZ_CHI1_WIDTHS + 3]),
-          _gauss(c1, table[FZ_CHI1_CENTERS + 2], table[FZ_CHI1_WIDTHS + 2]),
-          _gauss(c1, table[FZ_CHI1_CENTERS + 1], table[FZ_CHI1_WIDTHS + 1]),
-          _gauss(c1, table[FZ_CHI1_CENTERS + 0], table[FZ_CHI1_WIDTHS + 0]))
-    # chi_2 sets indexed PL (0), PM (1), PS (2).
-    m2 = (_gauss(c2, table[FZ_CHI2_CENTERS + 2], table[FZ_CHI2_WIDTHS + 2]),
-          _gauss(c2, table[FZ_CHI2_CENTERS + 1], table[FZ_CHI2_WIDTHS + 1]),
-          _gauss(c2, table[FZ_CHI2_CENTERS + 0], table[FZ_CHI2_WIDTHS + 0]))
-    base = FZ_BASE1 if xi * xi_dot >= 0.0 else FZ_BASE2
-    den = 0.0
-    num_a = 0.0
-    num_b = 0.0
-    for i in range(4):
-        for j in range(3):
-            w = m1[i] * m2[j]
-            q = base + 2 * (3 * i + j)
-            den += w
-            num_a += w * table[q]
-            num_b += w * table[q + 1]
-    if den < 1e-300:
-        den = 12.0
-        num_a = 0.0
-        num_b = 0.0
-        for q in range(12):
-            num_a += table[base + 2 * q]
-            num_b += table[base + 2 * q + 1]
+    if table[FZ_UNIFORM1] > 0.5:
+        d = c1 - table[FZ_UNIFORM1 + 1]
+        m1_az = fast_exp(table[FZ_UNIFORM1 + 2] * d * d)
+        r = fast_exp(table[FZ_UNIFORM1 + 3] * d)
+        m1_ps = m1_az * r * table[FZ_UNIFORM1 + 4]
+        m1_pm = m1_az * r * r * table[FZ_UNIFORM1 + 5]
+        m1_pl = m1_az * r * r * r * table[FZ_UNIFORM1 + 6]
+    else:
+        m1_az = _gauss(c1, table[FZ_CHI1_CENTERS + 0], table[FZ_CHI1_COEF + 0])
+        m1_ps = _gauss(c1, table[FZ_CHI1_CENTERS + 1], table[FZ_CHI1_COEF + 1])
+        m1_pm = _gauss(c1, table[FZ_CHI1_CENTERS + 2], table[FZ_CHI1_COEF + 2])
+        m1_pl = _gauss(c1, table[FZ_CHI1_CENTERS + 3], table[FZ_CHI1_COEF + 3])
+    if table[FZ_UNIFORM2] > 0.5:
+        d = c2 - table[FZ_UNIFORM2 + 1]
+        m2_ps = fast_exp(table[FZ_UNIFORM2 + 2] * d * d)
+        r = fast_exp(table[FZ_UNIFORM2 + 3] * d)
+        m2_pm = m2_ps * r * table[FZ_UNIFORM2 + 4]
+        m2_pl = m2_ps * r * r * table[FZ_UNIFORM2 + 5]
+    else:
+        m2_ps = _gauss(c2, table[FZ_CHI2_CENTERS + 0], table[FZ_CHI2_COEF + 0])
+        m2_pm = _gauss(c2, table[FZ_CHI2_CENTERS + 1], table[FZ_CHI2_COEF + 1])
+        m2_pl = _gauss(c2, table[FZ_CHI2_CENTERS + 2], table[FZ_CHI2_COEF + 2])
+    a1, b1 = _rule_sums(m1_pl, m1_pm, m1_ps, m1_az, m2_pl, m2_pm, m2_ps, table, FZ_BASE1)
+    a2, b2 = _rule_sums(m1_pl, m1_pm, m1_ps, m1_az, m2_pl, m2_pm, m2_ps, table, FZ_BASE2)
+    first = xi * xi_dot >= 0.0
+    num_a = a1 if first else a2
+    num_b = b1 if first else b2
+    den = (m1_pl + m1_pm + m1_ps + m1_az) * (m2_pl + m2_pm + m2_ps)
+    # every weight underflowed (memberships too narrow for the input): equal weights
+    fallback = den < 1e-300
+    mean_a = table[FZ_MEAN1] if first else table[FZ_MEAN2]
+    mean_b = table[FZ_MEAN1 + 1] if first else table[FZ_MEAN2 + 1]
+    num_a = mean_a if fallback else num_a
+    num_b = mean_b if fallback else num_b
+    den = 1.0 if fallback else den
     return (num_a * chi1 + num_b * chi2) / den
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, error_model="numpy")
 def _map_fuzzy(xi, xi_dot, table, out):
     for i in range(xi.size):
         out[i] = fuzzy_gain_scalar(xi[i], xi_dot[i], table)

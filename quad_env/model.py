@@ -62,7 +62,7 @@ SINGULAR_TOLERANCE = 1e-6
 STATE_SIZE = 12
 HALF_SQRT2 = math.sqrt(2.0) / 2.0
 
-jit = numba.njit(cache=True, fastmath=False, nogil=True)
+jit = numba.njit(cache=True, fastmath=False, nogil=True, error_model="numpy")
 
 
 # --------------------------------------------------------------------------------------
@@ -71,10 +71,11 @@ jit = numba.njit(cache=True, fastmath=False, nogil=True)
 @jit
 def omega_bar_from_input(p, u):
     """Omega_bar = w1 - w2 + w3 - w4 from u3..u6 through the inverse mixer (4)."""
-    thrust = u[2] / p[P_KL]
-    roll = u[3] / (HALF_SQRT2 * p[P_ARM] * p[P_KL])
-    pitch = u[4] / (HALF_SQRT2 * p[P_ARM] * p[P_KL])
-    yaw = u[5] / p[P_ZETA]
+    inv_arm = 1.0 / (HALF_SQRT2 * p[P_ARM] * p[P_KL])
+    thrust = u[2] * (1.0 / p[P_KL])
+    roll = u[3] * inv_arm
+    pitch = u[4] * inv_arm
+    yaw = u[5] * (1.0 / p[P_ZETA])
     w1 = 0.25 * (thrust + roll - pitch - yaw)
     w2 = 0.25 * (thrust + roll + pitch + yaw)
     w3 = 0.25 * (thrust - roll + pitch - yaw)
@@ -119,8 +120,16 @@ def input_gain_into(p, phi, theta, out):
 
 @jit
 def state_derivative_into(p, state, u, omega_bar, disturbance, out):
-    """Right-hand side of (5) for one drone: d/dt [Gamma_1; Gamma_2]."""
-    m = p[P_MASS]
+    """Right-hand side of (5) for one drone: d/dt [Gamma_1; Gamma_2].
+
+    Same operations, in the same order, as :func:`state_derivative_block`, so the
+    per-drone and the block integrators give identical numbers.
+    """
+    inv_m = 1.0 / p[P_MASS]
+    inv_jx = 1.0 / p[P_JX]
+    inv_jy = 1.0 / p[P_JY]
+    inv_jz = 1.0 / p[P_JZ]
+    inv_pitch = 1.0 / p[P_PITCH_DIVISOR]
     jr = p[P_JR]
     dphi = state[9]
     dtheta = state[10]
@@ -128,15 +137,14 @@ def state_derivative_into(p, state, u, omega_bar, disturbance, out):
     tilt = math.cos(state[3]) * math.cos(state[4])
     for j in range(6):
         out[j] = state[6 + j]
-    out[6] = (-p[P_KDX] * state[6] + u[0]) / m + disturbance[0]
-    out[7] = (-p[P_KDY] * state[7] + u[1]) / m + disturbance[1]
-    out[8] = (-p[P_KDZ] * state[8] + tilt * u[2]) / m - p[P_GRAVITY] + disturbance[2]
+    out[6] = (-p[P_KDX] * state[6] + u[0]) * inv_m + disturbance[0]
+    out[7] = (-p[P_KDY] * state[7] + u[1]) * inv_m + disturbance[1]
+    out[8] = (-p[P_KDZ] * state[8] + tilt * u[2]) * inv_m - p[P_GRAVITY] + disturbance[2]
     out[9] = ((p[P_JY] - p[P_JZ]) * dtheta * dpsi - jr * omega_bar * dtheta
-              - p[P_KFX] * dphi + u[3]) / p[P_JX] + disturbance[3]
-    out[10] = ((p[P_JZ] - p[P_JX]) * dphi * dpsi + jr * omega_bar * dphi) / p[P_PITCH_DIVISOR] \
-        + (-p[P_KFY] * dtheta + u[4]) / p[P_JY] + disturbance[4]
-    out[11] = ((p[P_JX] - p[P_JY]) * dphi * dtheta - p[P_KFZ] * dpsi + u[5]) / p[P_JZ] \
-        + disturbance[5]
+              - p[P_KFX] * dphi + u[3]) * inv_jx + disturbance[3]
+    out[10] = ((p[P_JZ] - p[P_JX]) * dphi * dpsi + jr * omega_bar * dphi) * inv_pitch \
+        + (-p[P_KFY] * dtheta + u[4]) * inv_jy + disturbance[4]
+    out[11] = ((p[P_JX] - p[P_JY]) * dphi * dtheta - p[P_KFZ] * dpsi + u[5]) * inv_jz + disturbance[5]
 
 
 @jit
@@ -163,6 +171,106 @@ def rk4_step_into(p, state, u, omega_bar, h, d_start, d_mid, d_end, work, out):
     state_derivative_into(p, tmp, u, omega_bar, d_end, k4)
     for j in range(12):
         out[j] = state[j] + h / 6.0 * (k1[j] + 2.0 * k2[j] + 2.0 * k3[j] + k4[j])
+
+
+# --------------------------------------------------------------------------------------
+# Compiled block kernels: B drones stored lane-wise (structure of arrays), vectorisable
+# --------------------------------------------------------------------------------------
+@jit
+def omega_bar_block(p, U, out):
+    """Omega_bar for each lane of U (6, B), written into out (B,)."""
+    inv_thrust = 1.0 / p[P_KL]
+    inv_arm = 1.0 / (HALF_SQRT2 * p[P_ARM] * p[P_KL])
+    inv_yaw = 1.0 / p[P_ZETA]
+    for b in range(U.shape[1]):
+        thrust = U[2, b] * inv_thrust
+        roll = U[3, b] * inv_arm
+        pitch = U[4, b] * inv_arm
+        yaw = U[5, b] * inv_yaw
+        w1 = 0.25 * (thrust + roll - pitch - yaw)
+        w2 = 0.25 * (thrust + roll + pitch + yaw)
+        w3 = 0.25 * (thrust - roll + pitch - yaw)
+        w4 = 0.25 * (thrust - roll - pitch + yaw)
+        out[b] = (math.sqrt(max(w1, 0.0)) - math.sqrt(max(w2, 0.0))
+                  + math.sqrt(max(w3, 0.0)) - math.sqrt(max(w4, 0.0)))
+
+
+@jit
+def drift_block(p, X, omega_bar, Q):
+    """Q(Gamma_2) of (5) for each lane: X (>= 12, B) states, omega_bar (B,), Q (6, B) out."""
+    m = p[P_MASS]
+    jx = p[P_JX]
+    jy = p[P_JY]
+    jz = p[P_JZ]
+    jr = p[P_JR]
+    for b in range(X.shape[1]):
+        dphi = X[9, b]
+        dtheta = X[10, b]
+        dpsi = X[11, b]
+        ob = omega_bar[b]
+        Q[0, b] = -p[P_KDX] * X[6, b] / m
+        Q[1, b] = -p[P_KDY] * X[7, b] / m
+        Q[2, b] = -p[P_KDZ] * X[8, b] / m - p[P_GRAVITY]
+        Q[3, b] = ((jy - jz) * dtheta * dpsi - jr * ob * dtheta - p[P_KFX] * dphi) / jx
+        Q[4, b] = ((jz - jx) * dphi * dpsi + jr * ob * dphi) / p[P_PITCH_DIVISOR] - p[P_KFY] * dtheta / jy
+        Q[5, b] = ((jx - jy) * dphi * dtheta - p[P_KFZ] * dpsi) / jz
+
+
+@jit
+def state_derivative_block(p, X, U, omega_bar, d, tilt, out):
+    """Right-hand side of (5) for each lane: X (12, B), U (6, B), omega_bar (B,), a shared
+    disturbance d (6,), scratch tilt (B,); out (12, B)."""
+    n = X.shape[1]
+    inv_m = 1.0 / p[P_MASS]
+    inv_jx = 1.0 / p[P_JX]
+    inv_jy = 1.0 / p[P_JY]
+    inv_jz = 1.0 / p[P_JZ]
+    inv_pitch = 1.0 / p[P_PITCH_DIVISOR]
+    jr = p[P_JR]
+    for b in range(n):
+        tilt[b] = math.cos(X[3, b]) * math.cos(X[4, b])
+    for b in range(n):
+        dphi = X[9, b]
+        dtheta = X[10, b]
+        dpsi = X[11, b]
+        ob = omega_bar[b]
+        for j in range(6):
+            out[j, b] = X[6 + j, b]
+        out[6, b] = (-p[P_KDX] * X[6, b] + U[0, b]) * inv_m + d[0]
+        out[7, b] = (-p[P_KDY] * X[7, b] + U[1, b]) * inv_m + d[1]
+        out[8, b] = (-p[P_KDZ] * X[8, b] + tilt[b] * U[2, b]) * inv_m - p[P_GRAVITY] + d[2]
+        out[9, b] = ((p[P_JY] - p[P_JZ]) * dtheta * dpsi - jr * ob * dtheta
+                     - p[P_KFX] * dphi + U[3, b]) * inv_jx + d[3]
+        out[10, b] = ((p[P_JZ] - p[P_JX]) * dphi * dpsi + jr * ob * dphi) * inv_pitch \
+            + (-p[P_KFY] * dtheta + U[4, b]) * inv_jy + d[4]
+        out[11, b] = ((p[P_JX] - p[P_JY]) * dphi * dtheta - p[P_KFZ] * dpsi + U[5, b]) * inv_jz + d[5]
+
+
+@jit
+def rk4_block(p, X, U, omega_bar, h, d_start, d_mid, d_end, work, tilt):
+    """One RK4 step of (5) in place for each lane of X (12, B); work (5, 12, B), tilt (B,)."""
+    n = X.shape[1]
+    k1 = work[0]
+    k2 = work[1]
+    k3 = work[2]
+    k4 = work[3]
+    tmp = work[4]
+    state_derivative_block(p, X, U, omega_bar, d_start, tilt, k1)
+    for j in range(12):
+        for b in range(n):
+            tmp[j, b] = X[j, b] + 0.5 * h * k1[j, b]
+    state_derivative_block(p, tmp, U, omega_bar, d_mid, tilt, k2)
+    for j in range(12):
+        for b in range(n):
+            tmp[j, b] = X[j, b] + 0.5 * h * k2[j, b]
+    state_derivative_block(p, tmp, U, omega_bar, d_mid, tilt, k3)
+    for j in range(12):
+        for b in range(n):
+            tmp[j, b] = X[j, b] + h * k3[j, b]
+    state_derivative_block(p, tmp, U, omega_bar, d_end, tilt, k4)
+    for j in range(12):
+        for b in range(n):
+            X[j, b] = X[j, b] + h / 6.0 * (k1[j, b] + 2.0 * k2[j, b] + 2.0 * k3[j, b] + k4[j, b])
 
 
 # --------------------------------------------------------------------------------------

@@ -23,9 +23,10 @@ from dataclasses import dataclass, field
 import numba
 import numpy as np
 
-from controllers.base import STATUS_DIVERGED, STATUS_OK, STATUS_SINGULAR, Controller
+from controllers.arptnsmc import AS_SIZE, AS_TILT, arptnsmc_block
+from controllers.base import KIND_ARPTNSMC, STATUS_DIVERGED, STATUS_OK, STATUS_SINGULAR, Controller
 from controllers.dispatch import controller_step
-from quad_env.model import omega_bar_from_input, rk4_step_into
+from quad_env.model import SINGULAR_TOLERANCE, omega_bar_block, omega_bar_from_input, rk4_block, rk4_step_into
 from quad_env.params import PAPER_PARAMS, QuadrotorParams
 
 STATUS_NAMES = {STATUS_OK: "ok", STATUS_DIVERGED: "diverged", STATUS_SINGULAR: "singular"}
@@ -60,6 +61,7 @@ def _closed_loop(kind, cp, pn, pp, x0, cs0, ref_table, dist, dt, n_sub, n_steps,
         q = np.empty(6)
         g = np.empty(6)
         work = np.empty((5, 12))
+        last = np.empty(12)
         status[i] = 0
         done = n_steps
         for k in range(n_steps):
@@ -75,7 +77,7 @@ def _closed_loop(kind, cp, pn, pp, x0, cs0, ref_table, dist, dt, n_sub, n_steps,
                 for j in range(6):
                     rec_u[r, i, j] = u[j]
                     rec_s[r, i, j] = s[j]
-            last = x.copy()
+            last[:] = x
             ob = omega_bar_from_input(pp, u)
             if advance_plant(pp, x, u, ob, h, dist[k], n_sub, work, limit) != 0:
                 status[i] = 1
@@ -96,6 +98,107 @@ def _closed_loop(kind, cp, pn, pp, x0, cs0, ref_table, dist, dt, n_sub, n_steps,
             else:
                 for r in range(n_rec):
                     rec_x[r, i] = x0[i]
+
+
+BLOCK_SIZE = 32
+"""Drones per block of the vectorised ARPTNSMC loop (lane-wise arrays that stay in cache)."""
+MIN_BLOCK_DRONES = 4
+"""Below this many drones the per-drone loop is faster than the lane-wise one."""
+
+
+@numba.njit(cache=True, parallel=True, error_model="numpy")
+def _closed_loop_arptnsmc(cp, pn, pp, x0, cs0, ref_table, dist, dt, n_sub, n_steps, limit,
+                          rec_every, rec_x, rec_u, rec_s, final_x, status, steps, block):
+    """The closed loop of ARPTNSMC for blocks of drones stored lane-wise (SIMD over drones).
+
+    Same numbers as :func:`_closed_loop` (whose per-drone ARPTNSMC kernel is the block
+    kernel with one lane), several times faster per drone.
+    """
+    n = x0.shape[0]
+    h = dt / n_sub
+    n_rec = rec_x.shape[0]
+    n_blocks = (n + block - 1) // block
+    for ib in numba.prange(n_blocks):
+        lo = ib * block
+        nb = min(n, lo + block) - lo
+        X = np.empty((12, nb))
+        CS = np.empty((AS_SIZE, nb))
+        U = np.zeros((6, nb))
+        S = np.zeros((6, nb))
+        REF = np.empty((18, nb))
+        LAST = np.empty((12, nb))
+        OB = np.empty(nb)
+        W = np.empty((5, 12, nb))
+        TILT = np.empty(nb)
+        stopped = np.zeros(nb, dtype=np.bool_)
+        done = np.full(nb, n_steps)
+        code = np.zeros(nb, dtype=np.int64)
+        for b in range(nb):
+            for j in range(12):
+                X[j, b] = x0[lo + b, j]
+            for j in range(AS_SIZE):
+                CS[j, b] = cs0[lo + b, j]
+        alive = nb
+        for k in range(n_steps):
+            for r in range(18):
+                value = ref_table[k, r]
+                for b in range(nb):
+                    REF[r, b] = value
+            if arptnsmc_block(cp, pn, X, REF, CS, dt, U, S) != 0:
+                for b in range(nb):
+                    if not stopped[b] and abs(CS[AS_TILT, b]) < SINGULAR_TOLERANCE:
+                        stopped[b] = True
+                        code[b] = 2
+                        done[b] = k
+                        alive -= 1
+            if rec_every > 0 and k % rec_every == 0:
+                r = k // rec_every
+                for b in range(nb):
+                    if not stopped[b]:
+                        for j in range(12):
+                            rec_x[r, lo + b, j] = X[j, b]
+                        for j in range(6):
+                            rec_u[r, lo + b, j] = U[j, b]
+                            rec_s[r, lo + b, j] = S[j, b]
+            for j in range(12):
+                for b in range(nb):
+                    LAST[j, b] = X[j, b]
+            omega_bar_block(pp, U, OB)
+            for q in range(n_sub):
+                rk4_block(pp, X, U, OB, h, dist[k, q, 0], dist[k, q, 1], dist[k, q, 2], W, TILT)
+            for b in range(nb):
+                if stopped[b]:
+                    for j in range(12):
+                        X[j, b] = LAST[j, b]  # a stopped drone stays at its last finite state
+                    continue
+                bad = False
+                for j in range(12):
+                    if not (abs(X[j, b]) <= limit):  # also catches NaN
+                        bad = True
+                if bad:
+                    stopped[b] = True
+                    code[b] = 1
+                    done[b] = k + 1
+                    alive -= 1
+                    for j in range(12):
+                        X[j, b] = LAST[j, b]
+            if alive == 0:
+                break
+        for b in range(nb):
+            i = lo + b
+            status[i] = code[b]
+            steps[i] = done[b]
+            for j in range(12):
+                final_x[i, j] = X[j, b]
+            if rec_every > 0 and done[b] < n_steps:
+                first = (done[b] + rec_every - 1) // rec_every
+                for r in range(first, n_rec):
+                    if first > 0:
+                        rec_x[r, i] = rec_x[first - 1, i]
+                        rec_u[r, i] = rec_u[first - 1, i]
+                        rec_s[r, i] = rec_s[first - 1, i]
+                    else:
+                        rec_x[r, i] = x0[i]
 
 
 @dataclass
@@ -267,7 +370,12 @@ def simulate(controller: Controller, reference="butterfly", disturbance=None, x0
     steps = np.zeros(n, dtype=np.int64)
 
     start = time.perf_counter()
-    if controller.kind >= 0:
+    if controller.kind == KIND_ARPTNSMC and n >= MIN_BLOCK_DRONES:
+        _closed_loop_arptnsmc(controller.parameter_vector(), controller.nominal.as_array(), plant.as_array(),
+                              x, np.ascontiguousarray(controller.state), ref_table, dist_tab, dt, substeps,
+                              n_steps, divergence_limit, record_every, rec_x, rec_u, rec_s, final_x, status,
+                              steps, BLOCK_SIZE)
+    elif controller.kind >= 0:
         _closed_loop(controller.kind, controller.parameter_vector(), controller.nominal.as_array(),
                      plant.as_array(), x, np.ascontiguousarray(controller.state), ref_table, dist_tab,
                      dt, substeps, n_steps, divergence_limit, record_every, rec_x, rec_u, rec_s,
