@@ -3,8 +3,8 @@
 numba's own cache key is the modification time of the file that defines a kernel, not of
 the files whose kernels it inlines: after an edit of ``controllers/fuzzy.py`` a cached
 simulator kernel would silently keep the old fuzzy gain. Keying the cache directory by a
-hash of every source file of ``quad_env`` and ``controllers`` makes any edit start a fresh
-cache. Imported (first) by both packages, before any kernel is compiled.
+hash of every source file of ``quad_env`` and ``controllers`` that mentions numba makes
+any edit of a kernel start a fresh cache. Imported (first) by both packages, before any kernel is compiled.
 
 The directory is ``$NUMBA_CACHE_DIR/quadtrack-<hash>`` when that variable is set, else
 ``~/.cache/quadtrack/numba/<hash>``; the five most recent directories are kept.
@@ -25,8 +25,11 @@ def _source_hash() -> str:
     digest = hashlib.sha1(numba.__version__.encode())
     for package in ("quad_env", "controllers"):
         for path in sorted((root / package).rglob("*.py")):
+            text = path.read_bytes()
+            if b"numba" not in text:  # only modules with kernels (or that feed them) count
+                continue
             digest.update(path.relative_to(root).as_posix().encode())
-            digest.update(path.read_bytes())
+            digest.update(text)
     return digest.hexdigest()[:16]
 
 
