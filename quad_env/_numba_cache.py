@@ -26,7 +26,7 @@ def _source_hash() -> str:
     for package in ("quad_env", "controllers"):
         for path in sorted((root / package).rglob("*.py")):
             text = path.read_bytes()
-            if b"numba" not in text:  # only modules with kernels (or that feed them) count
+            if b"numba" not in text and path.name != "params.py":  # kernels and their constants
                 continue
             digest.update(path.relative_to(root).as_posix().encode())
             digest.update(text)
