@@ -14,9 +14,14 @@ Open points decided here (see NOTES.md)
 * The integral state ``I = int_0^t P1(s) dtau`` is controller state, advanced by forward
   Euler over each control period (``I += dt P1(s_k)``), cleared by ``reset``.
 * chi_2 = |xi'| of the TSFLS needs the derivatives of xi = s and xi = v = s + I, which are
-  not measured. ``derivative="difference"`` (default) uses the backward difference over
-  the last control period (zero at the first step); ``derivative="designed"`` uses the
-  designed flow with varrho = 0: s' = -P1(s) - P1(v), v' = -P1(v).
+  not measured. ``derivative="designed"`` (default) uses the designed flow (17) with
+  varrho = 0: s' = -P1(s) - P1(v), v' = -P1(v). ``derivative="difference"`` uses the
+  backward difference over the last control period (zero at the first step). The
+  difference closes a loop varrho -> s' -> chi_2 -> varrho whose gain reaches 1 in the PL
+  rules (b = 1): sampled at 1 kHz it diverges from Fig. 7's smallest initial state
+  Gamma_0^(1) (about 2 m off), where the designed flow converges; on the paper's own
+  initial states both give the same settling times and chattering within a few per cent
+  (docs/RESULTS.md).
 * Omega_bar in Q(Gamma_2) comes from the previous command (one-step algebraic loop break).
 """
 
@@ -83,8 +88,8 @@ class ARPTNSMC(Controller):
     constant_gain : float or None
         If given, the ablation of Section V-B-3: varrho is replaced by this constant c3
         (the paper uses 3). ``None`` (default) uses the fuzzy gain.
-    derivative : {"difference", "designed"}
-        How chi_2 = |xi'| is obtained (module notes).
+    derivative : {"designed", "difference"}
+        How chi_2 = |xi'| is obtained (module notes); default the designed flow.
     nominal : QuadrotorParams
         The controller's model of the plant.
     """
@@ -95,7 +100,7 @@ class ARPTNSMC(Controller):
 
     def __init__(self, tp: float = 2.0, alpha: float = 2.0, beta: float = 0.2, mu: float = 16.0 / math.pi,
                  eps1: float = 0.01, fuzzy: FuzzyGainConfig | None = None, constant_gain: float | None = None,
-                 derivative: str = "difference", nominal: QuadrotorParams | None = None):
+                 derivative: str = "designed", nominal: QuadrotorParams | None = None):
         for label, value in (("T_p", tp), ("mu", mu), ("eps1", eps1)):
             if not (np.isfinite(value) and value > 0):
                 raise ValueError(f"{label} must be a finite number > 0, got {value}")

@@ -54,4 +54,8 @@ def main(argv=None) -> int:
 
 
 if __name__ == "__main__":
-    sys.exit(main())
+    # ``python -m quad_env.cli``: run the package's module (not this __main__ copy), so that
+    # the UserError raised by the commands is the class main() catches.
+    from quad_env.cli import main as package_main
+
+    sys.exit(package_main())
