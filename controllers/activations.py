@@ -159,8 +159,8 @@ def _map_p3(x, out, ratio, eps2, l1, l2, slope):
 
 
 def _flat(x):
-    a = np.ascontiguousarray(x, dtype=np.float64)
-    return a.reshape(-1), a.shape
+    shape = np.shape(x)
+    return np.ascontiguousarray(x, dtype=np.float64).reshape(-1), shape
 
 
 def p2(xi, tp=2.0, alpha=2.0, beta=0.2, eps1=0.01, slope=False):

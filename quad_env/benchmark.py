@@ -1,0 +1,118 @@
+"""Speed measurements of the closed loop, as ``quadtrack bench`` reports them.
+
+What is measured
+----------------
+The paper's loop: ARPTNSMC (18) with its default parameters on the butterfly reference,
+delta = 0, the RK4 plant with one substep, control period dt = 1 ms, run through
+:func:`quad_env.simulator.simulate` (the fused compiled kernel, parallel over drones).
+
+* ``single_drone_steps_per_s``: closed-loop steps per second for one drone, without
+  records (``record_every=0``); ``single_drone_recorded_steps_per_s`` is the same with
+  every step recorded (what ``quadtrack simulate`` does).
+* ``batch``: drone-steps per second (drones x control steps / wall time) for batches of
+  N drones (default N = 64, 1024, 4096), ``record_every=0``; the drones start from the
+  paper's initial state with a seeded perturbation, so they do not all follow one path.
+
+Each number is the median over several runs of the whole ``simulate`` call (reference
+and disturbance tables, allocation and kernel), after a warm-up that compiles or loads
+the JIT cache. The horizon of each run is chosen from a calibration run so that one
+measurement takes about ``target_seconds``. ``peak_memory_mb`` is the process's peak
+resident set size (``getrusage``), in MiB.
+"""
+
+from __future__ import annotations
+
+import statistics
+import sys
+import time
+
+import numpy as np
+
+DEFAULT_BATCH_SIZES = (64, 1024, 4096)
+DT = 1e-3
+
+
+def peak_memory_mb() -> float:
+    """Peak resident set size of this process [MiB] (``resource.getrusage``)."""
+    import resource
+
+    rss = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    # Linux reports KiB, macOS bytes.
+    return float(rss) / (1024.0 * 1024.0 if sys.platform == "darwin" else 1024.0)
+
+
+def initial_states(n: int, seed: int = 0, spread: float = 0.05) -> np.ndarray:
+    """(n, 12) interleaved initial states: the paper's butterfly state plus seeded noise."""
+    from quad_env.references import make_reference
+
+    base = make_reference("butterfly").paper_initial_state()
+    rng = np.random.default_rng(seed)
+    x0 = np.tile(base, (n, 1))
+    if n > 1:
+        x0 = x0 + spread * rng.standard_normal(x0.shape)
+    return x0
+
+
+def _timed_run(controller, x0, duration: float, record_every: int) -> float:
+    from quad_env.simulator import simulate
+
+    start = time.perf_counter()
+    result = simulate(controller, "butterfly", None, x0=x0, duration=duration, dt=DT,
+                      record_every=record_every)
+    wall = time.perf_counter() - start
+    if np.any(result.status != "ok"):
+        raise RuntimeError("benchmark run diverged; the loop is broken")
+    return wall
+
+
+def drone_steps_per_second(n: int, *, record_every: int = 0, target_seconds: float = 1.0,
+                           repeats: int = 5, seed: int = 0) -> float:
+    """Median drone-steps per second of the benchmark loop for a batch of ``n`` drones.
+
+    Parameters
+    ----------
+    n : int
+        Number of drones.
+    record_every : int
+        Passed to ``simulate`` (0: no records, 1: every step).
+    target_seconds : float
+        Approximate wall time of one measured run.
+    repeats : int
+        Number of measured runs (the median is returned).
+    """
+    from controllers import ARPTNSMC
+
+    controller = ARPTNSMC()
+    x0 = initial_states(n, seed)
+    _timed_run(controller, x0, 20 * DT, record_every)  # JIT compile / cache load, threads up
+    probe = max(50 * DT, min(2.0, 2e5 / n * DT))
+    rate = n * round(probe / DT) / _timed_run(controller, x0, probe, record_every)
+    steps = int(np.clip(target_seconds * rate / n, 100, 5_000_000))
+    duration = steps * DT
+    times = [_timed_run(controller, x0, duration, record_every) for _ in range(repeats)]
+    return n * steps / statistics.median(times)
+
+
+def run_benchmarks(quick: bool = False, batch_sizes=DEFAULT_BATCH_SIZES) -> dict:
+    """All closed-loop measurements as the JSON-ready dict of ``quadtrack bench --json``.
+
+    ``quick`` shortens every measurement (about 0.25 s, 3 repeats) for smoke tests; the
+    full run (about 1 s, 5 repeats each) takes roughly half a minute.
+    """
+    import numba
+
+    target, repeats = (0.25, 3) if quick else (1.0, 5)
+    single = drone_steps_per_second(1, target_seconds=target, repeats=repeats)
+    single_recorded = drone_steps_per_second(1, record_every=1, target_seconds=target, repeats=repeats)
+    batch = [{"n": int(n), "drone_steps_per_s": drone_steps_per_second(int(n), target_seconds=target,
+                                                                        repeats=repeats)}
+             for n in batch_sizes]
+    return {
+        "single_drone_steps_per_s": single,
+        "single_drone_recorded_steps_per_s": single_recorded,
+        "batch": batch,
+        "threads": int(numba.get_num_threads()),
+        "loop": "ARPTNSMC + RK4 (1 substep), butterfly, delta = 0, dt = 1 ms",
+        "quick": bool(quick),
+        "peak_memory_mb": peak_memory_mb(),
+    }

@@ -1,0 +1,76 @@
+"""``quadtrack bench``: closed-loop speed (and, when installed, environment speed).
+
+Example::
+
+    quadtrack bench            # about half a minute
+    quadtrack bench --quick --json
+
+The measurements are :func:`quad_env.benchmark.run_benchmarks` (its docstring says what
+is measured and how). When ``quad_env.envs.benchmark`` exists, its
+``run_env_benchmarks(quick)`` results are merged in (Gymnasium environment steps per
+second, vectorised environment drone-steps per second).
+"""
+
+from __future__ import annotations
+
+
+def add_parser(subparsers) -> None:
+    p = subparsers.add_parser("bench", help="measure closed-loop steps per second",
+                              description="Closed-loop steps per second (ARPTNSMC + RK4 plant, butterfly, "
+                                          "dt = 1 ms) for one drone and for batches, with peak memory.")
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    p.add_argument("--quick", action="store_true", help="short measurements (a smoke test, noisier)")
+    p.set_defaults(func=run)
+
+
+def _env_results(quick: bool) -> dict:
+    try:
+        from quad_env.envs.benchmark import run_env_benchmarks
+    except ImportError:
+        return {}
+    return dict(run_env_benchmarks(quick))
+
+
+def _rate(x: float) -> str:
+    return f"{x:,.0f}"
+
+
+def format_table(results: dict) -> str:
+    lines = [f"closed loop: {results.get('loop', '')}, {results.get('threads', '?')} threads"
+             + (" (quick)" if results.get("quick") else "")]
+    rows = [("single drone, no records", _rate(results["single_drone_steps_per_s"]) + " steps/s")]
+    if "single_drone_recorded_steps_per_s" in results:
+        rows.append(("single drone, every step recorded",
+                     _rate(results["single_drone_recorded_steps_per_s"]) + " steps/s"))
+    for entry in results["batch"]:
+        rows.append((f"batch of {entry['n']} drones", _rate(entry["drone_steps_per_s"]) + " drone-steps/s"))
+    if "env_steps_per_s" in results:
+        rows.append(("gymnasium env (one drone)", _rate(results["env_steps_per_s"]) + " steps/s"))
+    for entry in results.get("vector_env", []):
+        rows.append((f"vector env of {entry['n']} drones", _rate(entry["drone_steps_per_s"]) + " drone-steps/s"))
+    known = {"single_drone_steps_per_s", "single_drone_recorded_steps_per_s", "batch", "threads", "loop",
+             "quick", "peak_memory_mb", "env_steps_per_s", "vector_env"}
+    for key, value in results.items():
+        if key not in known and isinstance(value, (int, float)):
+            rows.append((key.replace("_", " "), f"{value:,.4g}"))
+    rows.append(("peak memory", f"{results['peak_memory_mb']:.0f} MB"))
+    width = max(len(k) for k, _ in rows)
+    lines += [f"  {k:<{width}}  {v:>26}" for k, v in rows]
+    return "\n".join(lines)
+
+
+def run(args) -> int:
+    import json
+
+    from quad_env.benchmark import peak_memory_mb, run_benchmarks
+
+    results = run_benchmarks(quick=args.quick)
+    env = _env_results(args.quick)
+    if env:
+        results.update(env)
+        results["peak_memory_mb"] = peak_memory_mb()
+    if args.json:
+        print(json.dumps(results))
+    else:
+        print(format_table(results))
+    return 0

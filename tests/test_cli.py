@@ -1,0 +1,233 @@
+"""The ``quadtrack`` command: simulate, compare, bench; bad input exits 2 with one line."""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import subprocess
+import sys
+import types
+
+import numpy as np
+import pytest
+
+from quad_env import cli
+
+SIMULATE_KEYS = {"controller", "trajectory", "disturbance", "dt", "duration", "diverged", "settling_time",
+                 "rmse_tail", "max_error_tail", "iae", "itae", "control_effort", "chattering", "wall_seconds"}
+PAPER_X0 = "-0.4 0 -0.5 0 0.3 0 -0.1 0 0.3 0 0.4 0"
+
+
+def run_cli(capsys, *argv):
+    """``quadtrack argv`` in-process: (exit status, stdout, stderr)."""
+    try:
+        rc = cli.main(list(argv))
+    except SystemExit as exc:  # argparse errors exit through the parser
+        rc = exc.code
+    captured = capsys.readouterr()
+    return rc, captured.out, captured.err
+
+
+@pytest.fixture
+def no_run(monkeypatch):
+    """Fail the test if a simulation starts: bad input must be refused before the run."""
+    import quad_env.simulator
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("the simulation ran although the input was bad")
+
+    monkeypatch.setattr(quad_env.simulator, "simulate", refuse)
+
+
+BAD_SIMULATE = {
+    "unknown controller": ["--controller", "pid"],
+    "unknown trajectory": ["--trajectory", "spiral"],
+    "x0 with NaN": ["--x0", "-0.4 0 -0.5 0 0.3 nan -0.1 0 0.3 0 0.4 0"],
+    "x0 with inf": ["--x0", "-0.4 0 -0.5 0 0.3 inf -0.1 0 0.3 0 0.4 0"],
+    "x0 too short": ["--x0", "-0.4 0 -0.5 0 0.3 0 -0.1 0 0.3 0 0.4"],
+    "x0 too long": ["--x0", PAPER_X0 + " 0"],
+    "x0 not numbers": ["--x0", "-0.4 0 -0.5 0 0.3 zero -0.1 0 0.3 0 0.4 0"],
+    "x0 order": ["--x0-order", "sideways"],
+    "dt zero": ["--dt", "0"],
+    "dt negative": ["--dt", "-0.001"],
+    "dt nan": ["--dt", "nan"],
+    "dt not a number": ["--dt", "fast"],
+    "duration zero": ["--duration", "0"],
+    "duration one step": ["--duration", "0.001"],
+    "substeps zero": ["--substeps", "0"],
+    "tp zero": ["--tp", "0"],
+    "tp negative": ["--tp", "-2"],
+    "tp on cntsmc": ["--controller", "cntsmc", "--tp", "2"],
+    "c3 negative": ["--controller", "arptnsmc-const", "--c3", "-1"],
+    "c3 on arptnsmc": ["--c3", "3"],
+    "refused expression": ["--disturbance", "__import__('os').system('echo hi')"],
+    "refused attribute": ["--disturbance", "t.real"],
+    "unknown function": ["--disturbance", "3*foo(t)"],
+    "unbalanced": ["--disturbance", "3*sin(3*t"],
+    "negative onset": ["--disturbance", "3", "--onset", "-1"],
+    "tail after end": ["--duration", "2", "--tail-start", "2.5"],
+    "band zero": ["--band", "0"],
+    "save to missing folder": ["--save", "/nonexistent-folder-xyz/run.npz"],
+    "plot to missing folder": ["--plot", "/nonexistent-folder-xyz/run.png"],
+    "plot unknown format": ["--plot", "{tmp}/run.notanimage"],
+    "save to a folder": ["--save", "{tmp}"],
+    "plot to a folder": ["--plot", "{tmp}"],
+}
+
+
+@pytest.mark.parametrize("case", sorted(BAD_SIMULATE))
+def test_simulate_bad_input_exits_2_with_one_line(case, capsys, no_run, tmp_path):
+    argv = [a.replace("{tmp}", str(tmp_path)) for a in BAD_SIMULATE[case]]
+    rc, out, err = run_cli(capsys, "simulate", "--duration", "1", *argv)
+    assert rc == 2, (case, out, err)
+    assert "Traceback" not in err and "Traceback" not in out
+    lines = err.strip().splitlines()
+    assert len(lines) == 1, (case, err)
+    assert "error" in lines[0]
+
+
+def test_check_before_run_leaves_no_file_behind(capsys, no_run, tmp_path):
+    target = tmp_path / "run.npz"
+    rc, _, err = run_cli(capsys, "simulate", "--dt", "0", "--save", str(target))
+    assert rc == 2 and not target.exists()
+    # a writable path with a later error: the probe file is removed again
+    rc, _, err = run_cli(capsys, "simulate", "--tp", "-1", "--controller", "arptnsmc", "--save", str(target))
+    assert rc == 2 and not target.exists()
+
+
+@pytest.mark.parametrize("argv", [["--trajectory", "nowhere"], ["--disturbance", "import os"], ["--dt", "-1"],
+                                  ["--out", "/nonexistent-folder-xyz/fig.png"], ["--controllers", "pid"]])
+def test_compare_bad_input_exits_2(argv, capsys, no_run):
+    rc, out, err = run_cli(capsys, "compare", "--duration", "1", *argv)
+    assert rc == 2
+    assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
+
+
+def test_simulate_json_has_all_keys(capsys):
+    rc, out, err = run_cli(capsys, "simulate", "--controller", "arptnsmc", "--trajectory", "butterfly",
+                           "--disturbance", "3*sin(3*t)", "--duration", "3", "--tp", "1", "--json")
+    assert rc == 0, err
+    lines = out.strip().splitlines()
+    assert len(lines) == 1
+    data = json.loads(lines[0])
+    assert SIMULATE_KEYS <= set(data)
+    assert data["controller"] == "arptnsmc" and data["trajectory"] == "butterfly"
+    assert data["dt"] == 0.001 and data["duration"] == 3.0
+    assert data["diverged"] is False
+    assert len(data["chattering"]) == 6
+    assert 0 < data["settling_time"] < 1.0  # T_p = 1
+    assert data["wall_seconds"] >= 0
+
+
+def test_simulate_json_matches_run_summary(capsys):
+    from controllers import CNTSMC
+    from quad_env.metrics import run_summary
+    from quad_env.simulator import simulate
+
+    rc, out, _ = run_cli(capsys, "simulate", "--controller", "cntsmc", "--disturbance", "3", "--duration", "2",
+                         "--tail-start", "1.5", "--json")
+    data = json.loads(out)
+    want = run_summary(simulate(CNTSMC(), "butterfly", 3, duration=2.0, dt=1e-3), tail_start=1.5)
+    for key in ("settling_time", "rmse_tail", "max_error_tail", "iae", "itae", "control_effort", "chattering"):
+        assert data[key] == want[key], key
+
+
+def test_simulate_x0_orders_agree(capsys):
+    grouped = "-0.4 -0.5 0.3 -0.1 0.3 0.4 0 0 0 0 0 0"
+    outs = []
+    for argv in (["--x0", PAPER_X0], ["--x0", grouped, "--x0-order", "grouped"], [], ["--x0", *PAPER_X0.split()]):
+        rc, out, err = run_cli(capsys, "simulate", "--duration", "1", "--json", *argv)
+        assert rc == 0, err
+        data = json.loads(out)
+        outs.append((data["iae"], data["control_effort"]))
+    assert outs[0] == outs[1] == outs[2] == outs[3]
+
+
+def test_simulate_diverged_run_reports_it(capsys):
+    x0 = " ".join(str(v) for v in 7000 * np.array([0.4, 0, 0.5, 0, -0.3, 0, 0, 0, 0, 0, 0, 0]))
+    rc, out, err = run_cli(capsys, "simulate", "--x0", x0, "--dt", "0.01", "--duration", "2", "--json")
+    assert rc == 0, err
+    data = json.loads(out)
+    assert data["diverged"] is True and data["status"] == "diverged"
+    assert data["rmse_tail"] is None and data["settling_time"] is None
+
+
+def test_simulate_table_save_and_plot(capsys, tmp_path):
+    save, plot = tmp_path / "run.npz", tmp_path / "run.png"
+    rc, out, err = run_cli(capsys, "simulate", "--controller", "arptnsmc-const", "--c3", "2", "--duration", "2",
+                           "--save", str(save), "--plot", str(plot))
+    assert rc == 0, err
+    assert "settling time" in out and "ARPTNSMC" in out
+    with np.load(save) as data:
+        assert data["state"].shape == (2000, 1, 12)
+        assert data["control"].shape == (2000, 1, 6)
+        assert np.all(np.isfinite(data["state"]))
+    assert plot.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert plot.stat().st_size > 10_000
+
+
+def test_simulate_save_keeps_the_exact_file_name(capsys, tmp_path):
+    target = tmp_path / "records.bin"
+    rc, _, err = run_cli(capsys, "simulate", "--duration", "0.5", "--save", str(target))
+    assert rc == 0, err
+    assert target.exists() and not (tmp_path / "records.bin.npz").exists()
+
+
+def test_compare_table_json_and_figure(capsys, tmp_path):
+    fig = tmp_path / "fig.png"
+    rc, out, err = run_cli(capsys, "compare", "--trajectory", "butterfly", "--disturbance", "3", "--duration", "3",
+                           "--out", str(fig), "--json")
+    assert rc == 0, err
+    data = json.loads(out)
+    assert list(data["controllers"]) == ["arptnsmc", "cntsmc", "ftrznn"]
+    for summary in data["controllers"].values():
+        assert {"settling_time", "rmse_tail", "chattering", "diverged"} <= set(summary)
+    assert data["controllers"]["ftrznn"]["rmse_tail"] > data["controllers"]["cntsmc"]["rmse_tail"]
+    assert fig.read_bytes()[:4] == b"\x89PNG"
+    rc, out, err = run_cli(capsys, "compare", "--duration", "1")
+    assert rc == 0 and "ARPTNSMC" in out and "CNTSMC" in out and "FTRZNN" in out
+
+
+def test_bench_merges_env_results(capsys, monkeypatch):
+    import quad_env.benchmark
+
+    fake = {"single_drone_steps_per_s": 1.0e6, "batch": [{"n": 64, "drone_steps_per_s": 2.0e6}],
+            "peak_memory_mb": 100.0, "threads": 2, "loop": "test", "quick": True}
+    monkeypatch.setattr(quad_env.benchmark, "run_benchmarks", lambda quick=False: dict(fake))
+    env = types.ModuleType("quad_env.envs.benchmark")
+    env.run_env_benchmarks = lambda quick: {"env_steps_per_s": 5.0e4,
+                                            "vector_env": [{"n": 4096, "drone_steps_per_s": 3.0e6}]}
+    monkeypatch.setitem(sys.modules, "quad_env.envs.benchmark", env)
+    rc, out, _ = run_cli(capsys, "bench", "--quick", "--json")
+    data = json.loads(out)
+    assert data["single_drone_steps_per_s"] == 1.0e6 and data["env_steps_per_s"] == 5.0e4
+    assert data["vector_env"][0]["n"] == 4096
+    rc, out, _ = run_cli(capsys, "bench", "--quick")
+    assert "4096" in out and "gymnasium env" in out and "peak memory" in out
+    # without the env module the keys are simply absent
+    monkeypatch.setitem(sys.modules, "quad_env.envs.benchmark", None)  # import raises ImportError
+    rc, out, _ = run_cli(capsys, "bench", "--quick", "--json")
+    assert rc == 0 and "env_steps_per_s" not in json.loads(out)
+
+
+def test_benchmark_functions_measure_something():
+    from quad_env.benchmark import drone_steps_per_second, initial_states, peak_memory_mb
+
+    assert drone_steps_per_second(4, target_seconds=0.02, repeats=1) > 1000
+    x0 = initial_states(5)
+    assert x0.shape == (5, 12) and not np.array_equal(x0[0], x0[1])
+    assert peak_memory_mb() > 10
+
+
+@pytest.mark.skipif(shutil.which("quadtrack") is None, reason="the quadtrack console script is not installed")
+def test_console_script():
+    env = dict(os.environ, MPLBACKEND="Agg")
+    bad = subprocess.run(["quadtrack", "simulate", "--dt", "0"], capture_output=True, text=True, env=env,
+                         timeout=120)
+    assert bad.returncode == 2
+    assert len(bad.stderr.strip().splitlines()) == 1 and "Traceback" not in bad.stderr
+    good = subprocess.run(["quadtrack", "simulate", "--duration", "0.5", "--json"], capture_output=True,
+                          text=True, env=env, timeout=300)
+    assert good.returncode == 0, good.stderr
+    assert SIMULATE_KEYS <= set(json.loads(good.stdout))

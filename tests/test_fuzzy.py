@@ -1,0 +1,116 @@
+"""The Takagi-Sugeno fuzzy gain varrho of Section III-C."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from conftest import BASE_1, BASE_2, RULES, gauss, memberships, np_fuzzy_gain
+from hypothesis import example, given
+from hypothesis import strategies as st
+
+from controllers.fuzzy import PAPER_RULE_BASE_1, PAPER_RULE_BASE_2, FuzzyGainConfig, fuzzy_gain
+
+big_floats = st.floats(-1e12, 1e12, allow_nan=False, allow_infinity=False)
+CONFIG = FuzzyGainConfig()
+
+
+def scalar(x) -> float:
+    return float(np.reshape(x, -1)[0])
+
+
+def test_rule_bases_are_the_papers():
+    assert [tuple(map(float, r)) for r in PAPER_RULE_BASE_1] == [tuple(map(float, r)) for r in BASE_1]
+    assert [tuple(map(float, r)) for r in PAPER_RULE_BASE_2] == [tuple(map(float, r)) for r in BASE_2]
+
+
+@given(big_floats, big_floats)
+@example(0.0, 0.0)
+@example(1e12, 1e12)
+@example(-1e12, 1e12)
+@example(1e12, 0.0)
+@example(0.0, -1e12)
+@example(1e-300, -1e-300)
+def test_gain_is_finite_and_nonnegative(xi, xi_dot):
+    value = scalar(fuzzy_gain(xi, xi_dot))
+    assert math.isfinite(value)
+    assert value >= 0.0
+
+
+@given(big_floats, big_floats)
+def test_gain_is_finite_with_narrow_memberships(xi, xi_dot):
+    # memberships so narrow that every weight underflows: the documented equal-weight fallback
+    config = FuzzyGainConfig(chi1_widths=(1e-3,) * 4, chi2_widths=(1e-3,) * 3,
+                             chi1_centers=(10.0, 11.0, 12.0, 13.0), chi2_centers=(50.0, 60.0, 70.0))
+    value = scalar(fuzzy_gain(xi, xi_dot, config))
+    assert math.isfinite(value) and value >= 0.0
+    assert value == pytest.approx(np_fuzzy_gain(xi, xi_dot, config), rel=1e-12, abs=1e-300)
+
+
+@given(st.floats(-20, 20), st.floats(-50, 50))
+@example(0.0, 0.0)
+@example(0.3, -2.0)
+@example(-0.7, 4.0)
+@example(1e6, -1e6)
+def test_gain_equals_weighted_average(xi, xi_dot):
+    assert scalar(fuzzy_gain(xi, xi_dot)) == pytest.approx(np_fuzzy_gain(xi, xi_dot, CONFIG), rel=1e-12,
+                                                          abs=1e-300)
+
+
+def test_gain_equals_weighted_average_for_another_config():
+    config = FuzzyGainConfig(chi1_centers=(0.0, 0.1, 0.3, 0.6), chi1_widths=(0.03, 0.05, 0.1, 0.2),
+                             chi2_centers=(0.0, 1.0, 2.0), chi2_widths=(0.5, 0.5, 0.7), chi1_max=0.6,
+                             chi2_max=2.0)
+    rng = np.random.default_rng(3)
+    xi = rng.normal(0, 0.5, 200)
+    xd = rng.normal(0, 2, 200)
+    got = fuzzy_gain(xi, xd, config)
+    want = [np_fuzzy_gain(a, b, config) for a, b in zip(xi, xd)]
+    assert np.allclose(got, want, rtol=1e-12, atol=0)
+    assert got.shape == (200,)
+
+
+def test_second_rule_base_when_xi_times_xi_dot_is_negative():
+    # chi_1 = 0.9 (mostly PL), chi_2 = 4.5 (mostly PL): R1 says 2 chi1 + 1.0 chi2 in the first
+    # base and 2 chi1 + 0.6 chi2 in the second, so the two bases differ clearly here.
+    chi1, chi2 = 0.9, 4.5
+    m1, m2 = memberships(CONFIG, chi1, chi2)
+    # the hand computation of the weighted average, written out rule by rule
+    w = [m1[a] * m2[b] for a, b in RULES]
+    base1 = sum(wq * (a * chi1 + b * chi2) for wq, (a, b) in zip(w, BASE_1)) / sum(w)
+    base2 = sum(wq * (a * chi1 + b * chi2) for wq, (a, b) in zip(w, BASE_2)) / sum(w)
+    assert abs(base1 - base2) > 0.5  # a real difference to detect
+    # the weights from the config's own membership function agree with (13) by hand
+    deg1 = CONFIG.memberships(chi1, which=1)
+    assert np.allclose(deg1, [gauss(chi1, o, w_) for o, w_ in zip(CONFIG.chi1_centers, CONFIG.chi1_widths)])
+    for xi, xd, want in [(chi1, chi2, base1), (-chi1, -chi2, base1), (chi1, -chi2, base2), (-chi1, chi2, base2)]:
+        assert scalar(fuzzy_gain(xi, xd)) == pytest.approx(want, rel=1e-12), (xi, xd)
+
+
+def test_boundary_xi_times_xi_dot_zero_uses_the_first_base():
+    # xi xi' = 0 belongs to the first base (">= 0")
+    for xi, xd in [(0.0, 3.0), (0.0, -3.0), (0.5, 0.0), (-0.5, 0.0)]:
+        assert scalar(fuzzy_gain(xi, xd)) == pytest.approx(np_fuzzy_gain(xi, xd, CONFIG, base=1), rel=1e-12)
+    # and at xi = 0, xi' = -3 the two bases differ, so the choice matters
+    assert np_fuzzy_gain(0.0, -3.0, CONFIG, base=1) != pytest.approx(np_fuzzy_gain(0.0, -3.0, CONFIG, base=2))
+
+
+def test_gain_is_zero_at_rest_and_grows_with_the_inputs():
+    assert scalar(fuzzy_gain(0.0, 0.0)) == 0.0
+    values = fuzzy_gain(np.array([0.01, 0.1, 0.5, 1.0, 10.0]), 0.0)
+    assert np.all(np.diff(values) > 0)
+
+
+def test_gain_refuses_non_finite_input():
+    with pytest.raises(ValueError):
+        fuzzy_gain(np.nan, 0.0)
+    with pytest.raises(ValueError):
+        fuzzy_gain(0.0, np.inf)
+
+
+@pytest.mark.parametrize("kwargs", [dict(chi1_widths=(0.1, 0.1, 0.0, 0.1)), dict(chi2_centers=(0.0, 1.0)),
+                                    dict(chi1_max=0.0), dict(rule_base_1=((1.0, 1.0),) * 11)])
+def test_config_refuses_bad_fields(kwargs):
+    with pytest.raises(ValueError):
+        FuzzyGainConfig(**kwargs)
