@@ -1,0 +1,78 @@
+"""``quadtrack reproduce``: regenerate the paper's figures and ``docs/RESULTS.md``.
+
+Example::
+
+    quadtrack reproduce                      # default settings: dt = 1 ms, 20 s
+    quadtrack reproduce --quick --out /tmp/figs --report /tmp/RESULTS.md
+
+Runs every experiment of Section V (:mod:`quad_env.experiments`), writes one PNG per
+figure into ``--out`` and the report (settings, choices, a verdict per claim with the
+numbers that decide it, one table per experiment, the sampling study) to ``--report``.
+``--quick`` uses coarser settings (dt = 2 ms, 6 s, fewer cases) and runs in well under
+two minutes.
+"""
+
+from __future__ import annotations
+
+import os
+import sys
+
+
+def add_parser(subparsers) -> None:
+    p = subparsers.add_parser("reproduce", help="regenerate the paper's figures and docs/RESULTS.md",
+                              description="Run the paper's experiments (Section V), write every figure and a "
+                                          "report with a verdict per claim.")
+    p.add_argument("--out", default=os.path.join("docs", "figures"), metavar="DIR",
+                   help="folder of the figures (default docs/figures; created if missing)")
+    p.add_argument("--report", default=os.path.join("docs", "RESULTS.md"), metavar="FILE",
+                   help="the report to write (default docs/RESULTS.md; its folder is created if missing)")
+    p.add_argument("--quick", action="store_true",
+                   help="coarser settings (dt = 2 ms, 6 s, fewer T_p and sampling cases), under 2 minutes")
+    p.add_argument("--quiet", action="store_true", help="print only the final summary")
+    p.set_defaults(func=run)
+
+
+def _check_paths(out_dir: str, report: str) -> None:
+    from quad_env.cli import UserError
+
+    if os.path.exists(out_dir) and not os.path.isdir(out_dir):
+        raise UserError(f"--out: {out_dir!r} exists and is not a folder")
+    if os.path.isdir(report):
+        raise UserError(f"--report: {report!r} is a folder, not a file")
+    for option, folder in (("--out", out_dir), ("--report", os.path.dirname(os.path.abspath(report)))):
+        try:
+            os.makedirs(folder, exist_ok=True)
+        except OSError as exc:
+            raise UserError(f"{option}: cannot create folder {folder!r} ({exc.strerror or exc})") from None
+    for path in (os.path.join(out_dir, ".quadtrack-write-test"), report + ".quadtrack-write-test"):
+        try:
+            with open(path, "w"):
+                pass
+            os.remove(path)
+        except OSError as exc:
+            raise UserError(f"cannot write {os.path.dirname(path) or '.'!r} ({exc.strerror or exc})") from None
+
+
+def run(args) -> int:
+    import time
+
+    from quad_env.experiments import ReproduceSettings
+    from quad_env.experiments.reproduction import reproduce
+
+    _check_paths(args.out, args.report)
+    settings = ReproduceSettings.quick_settings() if args.quick else ReproduceSettings.full()
+    start = time.perf_counter()
+
+    def progress(message: str) -> None:
+        if not args.quiet:
+            print(f"[{time.perf_counter() - start:6.1f} s] {message}", flush=True)
+
+    ctx = reproduce(settings, args.out, args.report, progress)
+    counts = {}
+    for v in ctx.verdicts:
+        counts[v.verdict] = counts.get(v.verdict, 0) + 1
+    print(f"quadtrack reproduce: {len(ctx.figure_paths)} figures in {args.out}, report {args.report}; "
+          f"{len(ctx.verdicts)} claims: " + ", ".join(f"{n} {k}" for k, n in counts.items())
+          + f" ({ctx.timings['total']:.1f} s)")
+    sys.stdout.flush()
+    return 0

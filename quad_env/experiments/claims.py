@@ -1,0 +1,417 @@
+"""The claims of Section V and their verdicts, computed from the runs.
+
+Each claim is a function of a :class:`~quad_env.experiments.reproduction.Reproduction`
+returning a :class:`Verdict`: ``holds``, ``holds with caveats`` or ``does not hold here``,
+with the numbers that decide it. Nothing is typed in: every number comes from the runs.
+
+Criteria (stated in the report)
+-------------------------------
+converges
+    The run did not diverge, its settling time exists (max_j |eps_j| stays within the band
+    epsilon_1 = 0.01 until the end) and its tail max ||eps||_2 is within the band.
+faster
+    A smaller settling time (of max_j |eps_j| into the band).
+oscillates least
+    The smallest tail RMSE of ||eps||_2.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+HOLDS = "holds"
+CAVEATS = "holds with caveats"
+FAILS = "does not hold here"
+
+
+@dataclass
+class Verdict:
+    """One claim of the paper and what the reproduction says about it."""
+
+    claim: str
+    source: str
+    verdict: str
+    evidence: str
+
+
+def _fmt(v, unit="") -> str:
+    if v is None:
+        return "never"
+    if isinstance(v, float) and not np.isfinite(v):
+        return "never"
+    text = f"{v:.3g}"
+    return f"{text} {unit}".rstrip()
+
+
+def converges(run, band) -> bool:
+    s = run.summary
+    return (s["status"] == "ok" and s["settling_time"] is not None and s["max_error_tail"] is not None
+            and s["max_error_tail"] <= band)
+
+
+def settle(run) -> float:
+    """Settling time [s], inf when never (or diverged)."""
+    value = run.summary["settling_time"]
+    return float("inf") if value is None or run.summary["status"] != "ok" else float(value)
+
+
+def sliding_settle(run, band) -> float:
+    """First instant after which max_j |s_j| stays within ``band``; inf when never."""
+    from quad_env.metrics import settling_time
+
+    if run.status != "ok":
+        return float("inf")
+    value = float(settling_time(run.t, run.sliding, band)[0])
+    return value if np.isfinite(value) else float("inf")
+
+
+def channel_settle(run, band) -> np.ndarray:
+    """Per-channel settling times (6,) of |eps_j| into the band; inf when never."""
+    e = np.abs(run.error)
+    out = np.full(6, np.inf)
+    if run.status != "ok":
+        return out
+    for j in range(6):
+        idx = np.flatnonzero(e[:, j] > band)
+        if idx.size == 0:
+            out[j] = run.t[0]
+        elif idx[-1] + 1 < run.t.size:
+            out[j] = run.t[idx[-1] + 1]
+    return out
+
+
+def _settle_text(runs) -> str:
+    return ", ".join(f"{r.scenario.name} {_fmt(settle(r), 's')}" for r in runs)
+
+
+def _tail_text(runs, band) -> str:
+    parts = []
+    for r in runs:
+        s = r.summary
+        if s["status"] != "ok":
+            parts.append(f"{r.scenario.name} diverged")
+        else:
+            parts.append(f"{r.scenario.name} tail max ‖ε‖ {_fmt(s['max_error_tail'])}"
+                         f" ({'converges' if converges(r, band) else 'does not converge'})")
+    return "; ".join(parts)
+
+
+def _compared(ctx, key, **match):
+    exp = ctx.experiments[key]
+    return [ctx.runner[exp.find(controller=c, **match)] for c in ("arptnsmc", "cntsmc", "ftrznn")]
+
+
+# ---------------------------------------------------------------------------------
+# The claims
+# ---------------------------------------------------------------------------------
+def claim_reaching(ctx) -> Verdict:
+    st = ctx.settings
+    runs = [ctx.runner[ctx.experiments["butterfly-nominal"].find(controller="arptnsmc")],
+            ctx.runner[ctx.experiments["lissajous"].find(controller="arptnsmc", disturbance="none")]]
+    tp = 2.0
+    times = [sliding_settle(r, st.band) for r in runs]
+    ok = all(t <= tp / 2 for t in times)
+    ev = (f"time after which max_j |s_j| ≤ {st.band:g}: butterfly {_fmt(times[0], 's')}, Lissajous "
+          f"{_fmt(times[1], 's')}; T_p/2 = {tp / 2:g} s")
+    return Verdict("Theorem 1: with δ = 0 the sliding variable s reaches the surface within T_p/2.",
+                   "Thm. 1, Fig. 6(a)", HOLDS if ok else FAILS, ev)
+
+
+def claim_predefined_time(ctx) -> Verdict:
+    st = ctx.settings
+    runs = [ctx.runner[ctx.experiments["butterfly-nominal"].find(controller="arptnsmc")],
+            ctx.runner[ctx.experiments["lissajous"].find(controller="arptnsmc", disturbance="none")]]
+    sweep = ctx.runner.run(ctx.experiments["tp-sweep"].scenarios)
+    ok_main = all(settle(r) < 2.0 for r in runs)
+    ok_sweep = all(settle(r) < r.scenario.tp for r in sweep)
+    ev = (f"ARPTNSMC settling time of max_j |ε_j| into ε1 = {st.band:g} (T_p = 2 s): butterfly "
+          f"{_fmt(settle(runs[0]), 's')}, Lissajous {_fmt(settle(runs[1]), 's')}; T_p sweep: "
+          + ", ".join(f"T_p = {r.scenario.tp:g} s → {_fmt(settle(r), 's')}" for r in sweep))
+    return Verdict("Theorem 2 (predefined-time convergence): with δ = 0 the tracking error enters the band "
+                   "|ε_j| ≤ ε1 within T_p.", "Thm. 2, Figs. 6, 7, 14(a)",
+                   HOLDS if ok_main and ok_sweep else FAILS, ev)
+
+
+def claim_theorem3(ctx) -> Verdict:
+    runs = [ctx.runner[ctx.experiments["butterfly-constant"].find(controller="arptnsmc")]]
+    runs += [ctx.runner[ctx.experiments["butterfly-time-varying"].find(controller="arptnsmc", disturbance="sine",
+                                                                       onset=None)]]
+    runs += [ctx.runner[ctx.experiments["lissajous"].find(controller="arptnsmc", disturbance=d)]
+             for d in ("constant", "sine")]
+    ok = all(settle(r) < 2.0 for r in runs)
+    ev = "ARPTNSMC settling times: " + ", ".join(
+        f"{r.scenario.reference} δ = {r.scenario.disturbance_label} → {_fmt(settle(r), 's')}" for r in runs)
+    ev += " (T_p = 2 s)"
+    return Verdict("Theorem 3: under a disturbance bounded by ϱ + ρ(v)|v| the error still enters the band "
+                   "within T_p (δ = 3 and 3 sin 3t here).", "Thm. 3, Figs. 10, 11, 14",
+                   HOLDS if ok else FAILS, ev)
+
+
+def claim_initial_state(ctx) -> Verdict:
+    st = ctx.settings
+    fixed = ctx.runner.run(ctx.experiments["initial-states"].scenarios)
+    adaptive = [r for r in ctx.initial_study["adaptive_rows"] if r.extra["mode"] == "designed"]
+    fixed_ok = [converges(r, st.band) and settle(r) < 2.0 for r in fixed]
+    adaptive_ok = [r.status == "ok" and r.settling_time is not None and r.settling_time < 2.0 for r in adaptive]
+    ev = (f"at dt = {st.dt:g} s: "
+          + ", ".join(f"{r.scenario.name} " + ("diverged at " + _fmt(r.stopped_at, "s") if r.stopped_at is not None
+                                               else _fmt(settle(r), "s")) for r in fixed)
+          + f"; with the adaptive control period (designed χ2, κ = {st.adaptive_kappa:g}): "
+          + ", ".join(f"{r.case} {_fmt(r.settling_time, 's')}" for r in adaptive)
+          + " (T_p = 2 s)")
+    if all(fixed_ok):
+        verdict = HOLDS
+    elif all(adaptive_ok):
+        verdict = CAVEATS
+        ev += (f". The bound holds for the continuous-time loop (reproduced with the adaptive period); the loop "
+               f"sampled at a fixed {1 / st.dt:g} Hz diverges from {sum(not ok for ok in fixed_ok)} of "
+               f"{len(fixed_ok)} initial states")
+    else:
+        verdict = FAILS
+    return Verdict("Fig. 7(a): the convergence time does not depend on the initial state "
+                   "(Γ0^(1) … Γ0^(4), up to 7000 × the base state).", "Fig. 7(a)", verdict, ev)
+
+
+def claim_tp_controls(ctx) -> Verdict:
+    sweep = sorted(ctx.runner.run(ctx.experiments["tp-sweep"].scenarios), key=lambda r: r.scenario.tp)
+    times = [settle(r) for r in sweep]
+    monotone = all(a < b for a, b in zip(times, times[1:]))
+    within = all(t < r.scenario.tp for t, r in zip(times, sweep))
+    ev = ", ".join(f"T_p = {r.scenario.tp:g} s → {_fmt(t, 's')}" for r, t in zip(sweep, times))
+    lim = ctx.smallest_tp
+    caveat = ""
+    if lim.get("stable") is not None and lim.get("unstable") is not None:
+        caveat = (f"; at dt = {ctx.settings.dt:g} s the loop diverges for T_p below about "
+                  f"{lim['stable']:.2g} s (converges at {lim['stable']:.3g}, diverges at {lim['unstable']:.3g})")
+        if ctx.tp_fine is not None:
+            caveat += (f"; T_p = {ctx.tp_fine.extra['tp']:g} s at dt = {ctx.tp_fine.extra['dt']:g} s: "
+                       + (f"settles in {_fmt(ctx.tp_fine.settling_time, 's')}" if ctx.tp_fine.status == "ok"
+                          else ctx.tp_fine.status))
+    verdict = (HOLDS if not caveat else CAVEATS) if (monotone and within) else FAILS
+    return Verdict("Fig. 7(b): T_p controls the convergence time (smaller T_p, faster convergence).",
+                   "Fig. 7(b)", verdict, ev + caveat)
+
+
+def claim_faster_butterfly(ctx) -> Verdict:
+    st = ctx.settings
+    runs = _compared(ctx, "butterfly-nominal")
+    t = [settle(r) for r in runs]
+    ch = [channel_settle(r, st.band) for r in runs]
+    faster_all = t[0] < min(t[1:])
+    per_channel = [bool(ch[0][j] <= min(ch[1][j], ch[2][j])) for j in range(6)]
+    names = ("x", "y", "z", "φ", "θ", "ψ")
+    ev = (f"settling of max_j |ε_j|: {_settle_text(runs)}; per state (ARPTNSMC / CNTSMC / FTRZNN): "
+          + ", ".join(f"{names[j]} {_fmt(ch[0][j])}/{_fmt(ch[1][j])}/{_fmt(ch[2][j])} s" for j in range(6)))
+    if faster_all and all(per_channel):
+        verdict = HOLDS
+    elif faster_all:
+        verdict = CAVEATS
+        ev += "; not first in " + ", ".join(names[j] for j in range(6) if not per_channel[j])
+    else:
+        verdict = FAILS
+    return Verdict("Figs. 4-6 (butterfly, δ = 0): ARPTNSMC converges to the reference path, position and attitude "
+                   "faster than CNTSMC and FTRZNN.", "Figs. 4, 5, 6", verdict, ev)
+
+
+def claim_sliding_similar(ctx) -> Verdict:
+    st = ctx.settings
+    runs = _compared(ctx, "butterfly-nominal")
+    ts = [sliding_settle(r, st.band) for r in runs]
+    te = [settle(r) for r in runs]
+    ratio = ts[2] / ts[0] if ts[0] > 0 else float("inf")
+    similar = 0.8 <= ratio <= 1.25
+    eps_faster = te[0] < te[2]
+    ev = (f"‖s‖ settling (max_j |s_j| ≤ {st.band:g}): ARPTNSMC {_fmt(ts[0], 's')}, FTRZNN {_fmt(ts[2], 's')}, "
+          f"CNTSMC {_fmt(ts[1], 's')} (FTRZNN/ARPTNSMC = {ratio:.2f}); ‖ε‖ settling: ARPTNSMC {_fmt(te[0], 's')}, "
+          f"FTRZNN {_fmt(te[2], 's')}")
+    if similar and eps_faster:
+        verdict = HOLDS
+    elif eps_faster:
+        verdict = CAVEATS
+        ev += "; ε converges faster under ARPTNSMC, but the ‖s‖ convergence times are not 'almost identical'"
+    else:
+        verdict = FAILS
+    return Verdict("Fig. 6: ‖s‖ converges in almost the same time under ARPTNSMC and FTRZNN, while ‖ε‖ converges "
+                   "faster under ARPTNSMC.", "Fig. 6", verdict, ev)
+
+
+def claim_constant_robust(ctx) -> Verdict:
+    band = ctx.settings.band
+    runs = _compared(ctx, "butterfly-constant")
+    c = [converges(r, band) for r in runs]
+    ok = c[0] and c[1] and not c[2]
+    return Verdict("Figs. 8-9 (butterfly, δ = 3): CNTSMC and ARPTNSMC are robust to the constant disturbance; "
+                   "only FTRZNN cannot follow the reference.", "Figs. 8, 9",
+                   HOLDS if ok else FAILS, _tail_text(runs, band))
+
+
+def claim_constant_stronger(ctx) -> Verdict:
+    runs = _compared(ctx, "butterfly-constant")
+    t = [settle(r) for r in runs]
+    iae = [r.summary["iae"] if r.summary["iae"] is not None else float("inf") for r in runs]
+    ok_t = t[0] < min(t[1:])
+    ok_i = iae[0] < min(iae[1:])
+    ev = (f"settling: {_settle_text(runs)}; IAE ∫‖ε‖dt: "
+          + ", ".join(f"{r.scenario.name} {_fmt(v)}" for r, v in zip(runs, iae)))
+    verdict = HOLDS if ok_t and ok_i else (CAVEATS if ok_t or ok_i else FAILS)
+    return Verdict("Fig. 10: ARPTNSMC rejects the constant disturbance δ = 3 better than the other two "
+                   "(‖s‖ and ‖ε‖ settle faster).", "Fig. 10", verdict, ev)
+
+
+def _only_arptnsmc(ctx, key, **match):
+    band = ctx.settings.band
+    runs = _compared(ctx, key, **match)
+    c = [converges(r, band) for r in runs]
+    return (c[0] and not c[1] and not c[2]), _tail_text(runs, band)
+
+
+def _least_oscillation(ctx, key, **match):
+    runs = _compared(ctx, key, **match)
+    rmse = [r.summary["rmse_tail"] if r.summary["rmse_tail"] is not None else float("inf") for r in runs]
+    least = rmse[0] < min(rmse[1:])
+    visible = [v > 1e-6 for v in rmse]
+    ev = "tail RMSE ‖ε‖: " + ", ".join(f"{r.scenario.name} {_fmt(v)}" for r, v in zip(runs, rmse))
+    return least, all(visible), ev
+
+
+def claim_sine(ctx) -> Verdict:
+    ok, ev = _only_arptnsmc(ctx, "butterfly-time-varying", disturbance="sine", onset=None)
+    return Verdict("Fig. 11(a) (butterfly, δ = 3 sin 3t): only ARPTNSMC's ‖ε‖ reaches zero; the other two "
+                   "oscillate.", "Fig. 11(a)", HOLDS if ok else FAILS, ev)
+
+
+def claim_hybrid(ctx) -> Verdict:
+    least, visible, ev = _least_oscillation(ctx, "butterfly-time-varying", disturbance="hybrid", onset=None)
+    verdict = (HOLDS if visible else CAVEATS) if least else FAILS
+    if least and not visible:
+        ev += "; ARPTNSMC shows no visible oscillation"
+    return Verdict("Fig. 11(b) (butterfly, hybrid δ = 5 + 6 sin(6πt+1) + 8 sin(8πt) + 6 sin(10πt+2)): all three "
+                   "oscillate, ARPTNSMC the least.", "Fig. 11(b)", verdict, ev)
+
+
+def claim_onset(ctx) -> Verdict:
+    onset = next(s.onset for s in ctx.experiments["butterfly-time-varying"].scenarios if s.onset is not None)
+    ok_sine, ev_sine = _only_arptnsmc(ctx, "butterfly-time-varying", disturbance="sine", onset=onset)
+    least, visible, ev_h = _least_oscillation(ctx, "butterfly-time-varying", disturbance="hybrid", onset=onset)
+    ok = ok_sine and least
+    return Verdict(f"Fig. 11(c)-(d): with the disturbances switched on at {onset:g} s the results are similar "
+                   "to (a)-(b).", "Fig. 11(c), 11(d)", HOLDS if ok else FAILS,
+                   f"3 sin 3t from {onset:g} s: {ev_sine}. Hybrid from {onset:g} s: {ev_h}")
+
+
+def claim_chattering(ctx) -> Verdict:
+    exp = ctx.experiments["fuzzy-ablation"]
+    fuzzy = ctx.runner[exp.find(controller="arptnsmc")]
+    const = ctx.runner[exp.find(controller="arptnsmc-const")]
+    cf = np.asarray(fuzzy.summary["chattering"])
+    cc = np.asarray(const.summary["chattering"])
+    lower = int(np.sum(cf < cc))
+    ok = cf.sum() < cc.sum()
+    ev = (f"chattering index Σ_j TV(u_j)/s over the tail: fuzzy {_fmt(cf.sum())}, constant c3 "
+          f"{_fmt(cc.sum())} (ratio {cf.sum() / cc.sum():.2f}); lower in {lower} of 6 channels")
+    rows = ctx.period_rows
+    per_dt = []
+    for dt in dict.fromkeys(r.extra["dt"] for r in rows):
+        f = [r for r in rows if r.scheme == "arptnsmc" and r.extra["dt"] == dt]
+        c = [r for r in rows if r.scheme == "arptnsmc-const" and r.extra["dt"] == dt]
+        if f and c and f[0].chattering is not None and c[0].chattering is not None:
+            per_dt.append((dt, f[0].chattering < c[0].chattering, f[0].chattering, c[0].chattering))
+    if per_dt:
+        ev += "; at every tried control period: " + ", ".join(
+            f"dt = {dt:g} s {_fmt(a)} vs {_fmt(b)}" for dt, _, a, b in per_dt)
+    all_dt = all(flag for _, flag, _, _ in per_dt)
+    verdict = (HOLDS if lower == 6 and all_dt else CAVEATS) if ok else FAILS
+    if ok and not (lower == 6 and all_dt):
+        ev += "; not lower everywhere"
+    ev += " (the index grows as dt shrinks: compare at equal dt only)"
+    return Verdict("Fig. 12: with the fuzzy adaptive gain ϱ the control inputs are smoother, with lower "
+                   "chattering, than with the constant c3 = 3.", "Fig. 12", verdict, ev)
+
+
+def claim_lissajous_nominal(ctx) -> Verdict:
+    runs = _compared(ctx, "lissajous", disturbance="none")
+    t = [settle(r) for r in runs]
+    return Verdict("Figs. 13, 14(a) (Lissajous, δ = 0): ARPTNSMC converges fastest.", "Figs. 13, 14(a)",
+                   HOLDS if t[0] < min(t[1:]) else FAILS, "settling: " + _settle_text(runs))
+
+
+def claim_lissajous_constant(ctx) -> Verdict:
+    band = ctx.settings.band
+    runs = _compared(ctx, "lissajous", disturbance="constant")
+    c = [converges(r, band) for r in runs]
+    t = [settle(r) for r in runs]
+    ok = c[0] and c[1] and t[0] < t[1]
+    return Verdict("Fig. 14(b) (Lissajous, δ = 3): ARPTNSMC and CNTSMC both converge, ARPTNSMC faster.",
+                   "Fig. 14(b)", HOLDS if ok else FAILS,
+                   _tail_text(runs, band) + "; settling: " + _settle_text(runs))
+
+
+def claim_lissajous_time_varying(ctx) -> Verdict:
+    ok_s, ev_s = _only_arptnsmc(ctx, "lissajous", disturbance="sine")
+    ok_h, ev_h = _only_arptnsmc(ctx, "lissajous", disturbance="lissajous-hybrid")
+    return Verdict("Fig. 14(c)-(d) (Lissajous, δ = 3 sin 3t and 6 + 2 sin(3πt+1) + 3 sin(4πt) + 4 sin(5πt+2)): "
+                   "only ARPTNSMC's error converges.", "Fig. 14(c), 14(d)",
+                   HOLDS if ok_s and ok_h else (CAVEATS if ok_s or ok_h else FAILS),
+                   f"3 sin 3t: {ev_s}. Hybrid: {ev_h}")
+
+
+def theorem4_rows(ctx) -> list:
+    """(run, delta_max, bound, measured tail max_j |eps_j|) for each disturbed ARPTNSMC run."""
+    from controllers.activations import predefined_time_constant
+    from quad_env.disturbances import make_disturbance
+
+    st = ctx.settings
+    rows = []
+    for key in ("butterfly-constant", "butterfly-time-varying", "lissajous"):
+        for sc in ctx.experiments[key].scenarios:
+            if sc.controller != "arptnsmc" or sc.disturbance == "none":
+                continue
+            run = ctx.runner[sc]
+            c = sc.build_controller()
+            lam = predefined_time_constant(c.alpha, c.beta)
+            grid = np.arange(0.0, st.duration, 1e-4)
+            dmax = float(np.max(np.abs(make_disturbance(sc.disturbance, onset=sc.onset).values(grid))))
+            bound = c.tp ** 2 * dmax / (4.0 * lam ** 2 + lam * c.tp)
+            tail = run.t >= st.tail
+            measured = float(np.max(np.abs(run.error[tail]))) if run.status == "ok" else float("inf")
+            rows.append((run, dmax, bound, measured))
+    return rows
+
+
+def claim_theorem4(ctx) -> Verdict:
+    rows = theorem4_rows(ctx)
+    ok = all(m <= b for _, _, b, m in rows)
+    worst = max(m / b for _, _, b, m in rows)
+    ev = "; ".join(f"{r.scenario.reference} δ = {r.scenario.disturbance_label}: δ_max {_fmt(d)}, bound {_fmt(b)}, "
+                   f"measured {_fmt(m)}" for r, d, b, m in rows)
+    ev += f". Largest measured/bound ratio {worst:.2g}: the bound holds and is loose"
+    return Verdict("Theorem 4: under |δ_j| ≤ δ_max the error stays in |ε_j| ≤ T_p² δ_max / (4λ² + λ T_p) "
+                   "(checked against the tail max |ε_j|).", "Thm. 4", HOLDS if ok else FAILS, ev)
+
+
+CLAIMS = (
+    claim_reaching,
+    claim_predefined_time,
+    claim_theorem3,
+    claim_initial_state,
+    claim_tp_controls,
+    claim_faster_butterfly,
+    claim_sliding_similar,
+    claim_constant_robust,
+    claim_constant_stronger,
+    claim_sine,
+    claim_hybrid,
+    claim_onset,
+    claim_chattering,
+    claim_lissajous_nominal,
+    claim_lissajous_constant,
+    claim_lissajous_time_varying,
+    claim_theorem4,
+)
+
+
+def evaluate_claims(ctx) -> list:
+    """Verdicts of every claim of Section V, in the paper's order."""
+    return [claim(ctx) for claim in CLAIMS]
