@@ -64,7 +64,10 @@ AS_GAIN = 44      # scratch: varrho, then P1(xi)
 AS_SLOPE = 56     # scratch: dp2/deps
 AS_DRIFT = 62     # scratch: Q(Gamma_2)
 AS_TILT = 68      # scratch: cos(phi) cos(theta)
-AS_SIZE = 69
+AS_FUZZY_M1 = 69  # scratch of the lane-wise TSFLS: memberships of chi_1 (4), chi_2 (3), sums (4)
+AS_FUZZY_M2 = 73
+AS_FUZZY_ACC = 76
+AS_SIZE = 80
 
 DERIVATIVE_MODES = {"difference": 0, "designed": 1}
 
@@ -148,7 +151,7 @@ import math  # noqa: E402
 import numba  # noqa: E402
 
 from controllers.activations import p1_scalar, p2_with_slope  # noqa: E402
-from controllers.fuzzy import fuzzy_gain_scalar  # noqa: E402
+from controllers.fuzzy import fuzzy_gain_lanes, fuzzy_gain_scalar  # noqa: E402
 from quad_env.model import (SINGULAR_TOLERANCE, drift_block, drift_into, omega_bar_block,  # noqa: E402
                             omega_bar_from_input)
 
@@ -238,23 +241,34 @@ def arptnsmc_block(cp, pn, X, REF, CS, dt, U, S):
             xv[b] = xs[b] + integral[b]
     for k in range(12):
         xi = CS[AS_XI + k]
-        gain = CS[AS_GAIN + k]
         if not use_fuzzy:
-            for b in range(n):
-                gain[b] = c3
-            continue
+            break
         xi_dot = CS[AS_XI_DOT + k]
         if designed:
+            # P1 with varrho = 0 of xi_k and of v: s' = -P1(v) - P1(s), v' = -P1(v)
             v = CS[AS_XI + 6 + (k % 6)]
-            for b in range(n):
-                xi_dot[b] = _designed_derivative(xi[b], v[b], k < 6, tp, alpha, beta, lam, mu)
+            p1v0 = CS[AS_GAIN + 6 + (k % 6)]  # scratch until the fuzzy gains are written
+            p1s0 = CS[AS_GAIN + k]
+            if k < 6:
+                for b in range(n):
+                    p1v0[b] = p1_scalar(v[b], 0.0, tp, alpha, beta, lam, mu)
+                    p1s0[b] = p1_scalar(xi[b], 0.0, tp, alpha, beta, lam, mu)
+                for b in range(n):
+                    xi_dot[b] = -p1v0[b] - p1s0[b]
+                    CS[AS_XI_DOT + 6 + k, b] = -p1v0[b]
         else:
             prev = CS[AS_PREV_S + k]  # AS_PREV_V follows AS_PREV_S: rows k = 0..11
             has_prev = CS[AS_HAS_PREV]
             for b in range(n):
                 xi_dot[b] = _derivative_estimate(xi[b], prev[b], has_prev[b], inv_dt)
-        for b in range(n):
-            gain[b] = fuzzy_gain_scalar(xi[b], xi_dot[b], table)
+    for k in range(12):
+        gain = CS[AS_GAIN + k]
+        if use_fuzzy:
+            fuzzy_gain_lanes(CS[AS_XI + k], CS[AS_XI_DOT + k], table, gain, CS[AS_FUZZY_M1:AS_FUZZY_M1 + 4],
+                             CS[AS_FUZZY_M2:AS_FUZZY_M2 + 3], CS[AS_FUZZY_ACC:AS_FUZZY_ACC + 4])
+        else:
+            for b in range(n):
+                gain[b] = c3
     for k in range(12):
         xi = CS[AS_XI + k]
         gain = CS[AS_GAIN + k]

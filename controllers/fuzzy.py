@@ -241,6 +241,80 @@ def fuzzy_gain_scalar(xi, xi_dot, table):
     return (num_a * chi1 + num_b * chi2) / den
 
 
+@kernel
+def _memberships_lanes(chi, top, table, centers, coefs, uniform, n_sets, m):
+    """Membership degrees of clipped |chi| for each lane b: m[i, b], sets in table order."""
+    n = chi.shape[0]
+    if table[uniform] > 0.5:
+        o0 = table[uniform + 1]
+        k = table[uniform + 2]
+        kd = table[uniform + 3]
+        k1 = table[uniform + 4]
+        k2 = table[uniform + 5]
+        k3 = table[uniform + 6] if n_sets == 4 else 0.0
+        for b in range(n):
+            d = min(abs(chi[b]), top) - o0
+            first = fast_exp(k * d * d)
+            r = fast_exp(kd * d)
+            m[0, b] = first
+            m[1, b] = first * r * k1
+            m[2, b] = first * r * r * k2
+            if n_sets == 4:
+                m[3, b] = first * r * r * r * k3
+    else:
+        for i in range(n_sets):
+            center = table[centers + i]
+            coef = table[coefs + i]
+            for b in range(n):
+                m[i, b] = _gauss(min(abs(chi[b]), top), center, coef)
+
+
+@kernel
+def fuzzy_gain_lanes(xi, xi_dot, table, out, m1, m2, acc):
+    """:func:`fuzzy_gain_scalar` for every lane b of ``xi``, ``xi_dot`` (B,) into ``out`` (B,).
+
+    The same operations in the same order as the scalar version (identical numbers), laid
+    out as loops over the lanes with the table entries loaded outside them, so that the
+    compiler vectorises them. Scratch: m1 (4, B), m2 (3, B), acc (4, B).
+    """
+    n = xi.shape[0]
+    _memberships_lanes(xi, table[FZ_CHI1_MAX], table, FZ_CHI1_CENTERS, FZ_CHI1_COEF, FZ_UNIFORM1, 4, m1)
+    _memberships_lanes(xi_dot, table[FZ_CHI2_MAX], table, FZ_CHI2_CENTERS, FZ_CHI2_COEF, FZ_UNIFORM2, 3, m2)
+    # acc rows: (sum a, sum b) of rule base 1, then of rule base 2; chi_1 rows PL, PM, PS, AZ
+    for r in range(4):
+        base = FZ_BASE1 if r < 2 else FZ_BASE2
+        col = r % 2
+        row = acc[r]
+        for b in range(n):
+            row[b] = 0.0
+        for i in range(4):
+            q = base + 6 * i + col
+            c_pl = table[q]
+            c_pm = table[q + 2]
+            c_ps = table[q + 4]
+            mi = m1[3 - i]
+            for b in range(n):
+                row[b] = row[b] + mi[b] * (m2[2, b] * c_pl + m2[1, b] * c_pm + m2[0, b] * c_ps)
+    mean_a1 = table[FZ_MEAN1]
+    mean_b1 = table[FZ_MEAN1 + 1]
+    mean_a2 = table[FZ_MEAN2]
+    mean_b2 = table[FZ_MEAN2 + 1]
+    for b in range(n):
+        chi1 = abs(xi[b])
+        chi2 = abs(xi_dot[b])
+        first = xi[b] * xi_dot[b] >= 0.0
+        num_a = acc[0, b] if first else acc[2, b]
+        num_b = acc[1, b] if first else acc[3, b]
+        den = (m1[3, b] + m1[2, b] + m1[1, b] + m1[0, b]) * (m2[2, b] + m2[1, b] + m2[0, b])
+        fallback = den < 1e-300
+        mean_a = mean_a1 if first else mean_a2
+        mean_b = mean_b1 if first else mean_b2
+        num_a = mean_a if fallback else num_a
+        num_b = mean_b if fallback else num_b
+        den = 1.0 if fallback else den
+        out[b] = (num_a * chi1 + num_b * chi2) / den
+
+
 @numba.njit(cache=True, error_model="numpy")
 def _map_fuzzy(xi, xi_dot, table, out):
     for i in range(xi.size):
