@@ -1,0 +1,237 @@
+"""The training configuration: one dataclass, resolved from the hyperparameter YAML files.
+
+A run is described entirely by a :class:`TrainConfig`. ``quadtrack train`` builds it from
+the command line, :func:`resolve_hyperparams` fills the algorithm's settings from
+``agents/hyperparams/<algo>.yml`` (rl-baselines3-zoo's layout: one top-level entry per
+environment id) and applies the ``--hyperparams k=v`` overrides, and the result is written
+as ``config.yml`` beside the checkpoints, so a run folder always says exactly how it was made.
+
+Seed ranges
+-----------
+Training, evaluation during training and the final held-out evaluation never share an
+episode seed:
+
+=========================  ==============================================================
+training environments      sub-environment ``i`` of the ``r``-th start of a run (``r = 0``
+                           first start, ``r = 1`` first ``--resume``, ...) is reset once
+                           with seed ``seed + r * n_envs + i``; its later episodes continue
+                           that generator. Must stay below :data:`EVAL_SEED_BASE`.
+evaluation during training episode ``k`` uses seed ``EVAL_SEED_BASE + k`` (100,000 + k), the
+                           same episodes at every evaluation, so the curve is comparable.
+held-out evaluation        ``quadtrack evaluate`` seeds episode ``k`` with ``seed + k`` and
+                           requires ``seed >= HELDOUT_SEED_BASE`` (default 1,000,000).
+=========================  ==============================================================
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import importlib.resources
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import yaml
+
+ALGORITHMS = ("sac", "td3", "ppo")
+EVAL_SEED_BASE = 100_000
+HELDOUT_SEED_BASE = 1_000_000
+
+#: Keys of a hyperparameter entry that are not keyword arguments of the SB3 algorithm.
+#: ``n_timesteps``, ``policy``, ``n_envs``, ``frame_stack``, ``normalize`` and ``env_kwargs``
+#: follow rl-baselines3-zoo (``normalize``: false, true or a mapping of ``VecNormalize`` options
+#: such as ``{norm_obs: true, norm_reward: false}``; ``env_kwargs``: ``gym.make`` keyword
+#: arguments, under those given with ``--env-kwargs``); the ``residual_*`` and ``warmup*`` keys
+#: are this package's residual practice (see :mod:`agents.residual`).
+NON_ALGORITHM_KEYS = (
+    "n_timesteps",
+    "policy",
+    "n_envs",
+    "env_kwargs",
+    "frame_stack",
+    "normalize",
+    "residual_zero_init",
+    "residual_init_std",
+    "warmup",
+    "warmup_noise_std",
+)
+
+#: Defaults of the residual practice, used where a hyperparameter entry does not set them.
+RESIDUAL_DEFAULTS = {
+    "residual_zero_init": True,  # zero the actor's output layer: the first episodes fly like the expert
+    "residual_init_std": 0.05,  # initial exploration std (SAC/PPO log-std, TD3 Gaussian action noise)
+    "warmup": "zero",  # warm-up actions: "zero" (zero residual + noise) or "uniform" (SB3's default)
+    "warmup_noise_std": 0.05,  # std of the warm-up noise around the zero residual
+}
+
+
+@dataclass
+class TrainConfig:
+    """Everything that defines a training run.
+
+    Attributes
+    ----------
+    algo : {"sac", "td3", "ppo"}
+    env_id : Gymnasium id (the package's ``QuadTrackingResidual-v0`` by default; any Box env works).
+    env_kwargs : keyword arguments of ``gym.make`` for training and evaluation environments.
+    timesteps : total environment steps (all sub-environments together).
+    seed : base seed (see the module docstring for the seed ranges).
+    n_envs : number of training sub-environments.
+    out : run folder (checkpoints, best model, config.yml, evaluations.csv, TensorBoard logs).
+    hyperparams : the resolved algorithm settings (YAML entry + overrides); written to config.yml.
+    eval_freq : environment steps between evaluations.
+    eval_episodes : episodes per evaluation during training.
+    checkpoint_freq : environment steps between checkpoints (model, replay buffer, normaliser),
+        taken at the first evaluation at or after each multiple; also at the end of training.
+    device : torch device ("cpu" by default: small networks are faster there).
+    torch_threads : torch intra-op threads (1 keeps a shared machine usable).
+    progress : show a progress bar.
+    starts : how many times this run has been started (0 before the first start; used by the
+        training seed range).
+    """
+
+    algo: str = "sac"
+    env_id: str = "QuadTrackingResidual-v0"
+    env_kwargs: dict = field(default_factory=dict)
+    timesteps: int = 200_000
+    seed: int = 0
+    n_envs: int = 1
+    out: str = "runs/residual-sac"
+    hyperparams: dict = field(default_factory=dict)
+    eval_freq: int = 10_000
+    eval_episodes: int = 5
+    checkpoint_freq: int = 50_000
+    device: str = "cpu"
+    torch_threads: int = 1
+    progress: bool = True
+    starts: int = 0
+
+    def validate(self) -> None:
+        """Raise ValueError with a one-line message for an inconsistent configuration."""
+        if self.algo not in ALGORITHMS:
+            raise ValueError(f"unknown algorithm {self.algo!r}; choose one of {', '.join(ALGORITHMS)}")
+        for name in ("timesteps", "n_envs", "eval_freq", "eval_episodes", "checkpoint_freq", "torch_threads"):
+            value = getattr(self, name)
+            if not isinstance(value, int) or isinstance(value, bool) or value < 1:
+                raise ValueError(f"{name} must be a positive integer, got {value!r}")
+        if not isinstance(self.seed, int) or self.seed < 0:
+            raise ValueError(f"seed must be a non-negative integer, got {self.seed!r}")
+        if self.training_seed_end() > EVAL_SEED_BASE:
+            raise ValueError(f"training seeds seed + starts * n_envs + i must stay below {EVAL_SEED_BASE} "
+                             f"(held out for evaluation); got up to {self.training_seed_end() - 1}")
+        if self.eval_episodes > HELDOUT_SEED_BASE - EVAL_SEED_BASE:
+            raise ValueError("too many evaluation episodes")
+        if not isinstance(self.env_kwargs, dict) or not isinstance(self.hyperparams, dict):
+            raise ValueError("env_kwargs and hyperparams must be mappings")
+
+    def training_seed_end(self) -> int:
+        """One past the largest training seed this run will have used after its current start."""
+        return self.seed + (self.starts + 1) * self.n_envs
+
+    def training_seed(self) -> int:
+        """Seed of sub-environment 0 for the current start (sub-environment i adds i)."""
+        return self.seed + self.starts * self.n_envs
+
+    def to_dict(self) -> dict:
+        return copy.deepcopy(dataclasses.asdict(self))
+
+    @classmethod
+    def from_dict(cls, data: dict) -> "TrainConfig":
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = set(data) - names
+        if unknown:
+            raise ValueError(f"unknown configuration keys: {', '.join(sorted(unknown))}")
+        return cls(**copy.deepcopy(data))
+
+    def save(self, path: str | Path) -> None:
+        """Write the configuration as YAML (atomically: a crash leaves the old file)."""
+        path = Path(path)
+        tmp = path.with_suffix(path.suffix + ".tmp")
+        tmp.write_text(yaml.safe_dump(self.to_dict(), sort_keys=False))
+        tmp.replace(path)
+
+    @classmethod
+    def load(cls, path: str | Path) -> "TrainConfig":
+        return cls.from_dict(yaml.safe_load(Path(path).read_text()))
+
+
+def parse_key_values(items, what: str = "option") -> dict:
+    """Parse ``["k=v", ...]`` into a dict; each value goes through ``yaml.safe_load``.
+
+    So ``n=3`` gives an int, ``x=0.5`` a float, ``name=butterfly`` a string,
+    ``net_arch=[64,64]`` a list and ``policy_kwargs={net_arch: [64, 64]}`` a mapping. Nothing
+    is ever evaluated as Python.
+    """
+    out = {}
+    for item in items or ():
+        key, sep, text = str(item).partition("=")
+        key = key.strip()
+        if not sep or not key:
+            raise ValueError(f"{what} {item!r} is not of the form key=value")
+        try:
+            value = yaml.safe_load(text) if text.strip() else None
+        except yaml.YAMLError as exc:
+            raise ValueError(f"{what} {key}: cannot parse value {text!r} "
+                             f"({str(exc).splitlines()[0]})") from None
+        out[key] = value
+    return out
+
+
+def hyperparams_file(algo: str) -> Path:
+    """Path of the hyperparameter YAML of ``algo`` shipped with the package."""
+    if algo not in ALGORITHMS:
+        raise ValueError(f"unknown algorithm {algo!r}; choose one of {', '.join(ALGORITHMS)}")
+    return Path(str(importlib.resources.files("agents") / "hyperparams" / f"{algo}.yml"))
+
+
+def load_hyperparams(algo: str, env_id: str) -> dict:
+    """The entry of ``env_id`` in ``agents/hyperparams/<algo>.yml``.
+
+    Environment ids may be written with or without a ``module:`` prefix. An id without an
+    entry falls back to the ``default`` entry of the file.
+    """
+    table = yaml.safe_load(hyperparams_file(algo).read_text()) or {}
+    short = env_id.split(":")[-1]
+    for key in (env_id, short, "default"):
+        if key in table:
+            return copy.deepcopy(table[key])
+    raise ValueError(f"no hyperparameters for {env_id!r} in {hyperparams_file(algo).name} and no default entry")
+
+
+def resolve_hyperparams(algo: str, env_id: str, overrides: dict | None = None) -> dict:
+    """Hyperparameters of a run: residual defaults, then the YAML entry, then ``overrides``.
+
+    Nested mappings (``policy_kwargs``) are merged key by key, so
+    ``policy_kwargs={net_arch: [32, 32]}`` keeps the file's other policy settings.
+    """
+    params = dict(RESIDUAL_DEFAULTS)
+    params.update(load_hyperparams(algo, env_id))
+    for key, value in (overrides or {}).items():
+        if isinstance(value, dict) and isinstance(params.get(key), dict):
+            merged = dict(params[key])
+            merged.update(value)
+            params[key] = merged
+        else:
+            params[key] = value
+    if params.get("warmup") not in ("zero", "uniform"):
+        raise ValueError(f"warmup must be 'zero' or 'uniform', got {params.get('warmup')!r}")
+    return params
+
+
+def merge_env_kwargs(hyperparams: dict, overrides: dict | None = None) -> dict:
+    """``gym.make`` keyword arguments of a run: the YAML entry's ``env_kwargs``, then ``overrides``
+    (``--env-kwargs``); nested mappings (``reward_weights``) are merged key by key."""
+    merged = copy.deepcopy(hyperparams.get("env_kwargs") or {})
+    if not isinstance(merged, dict):
+        raise ValueError(f"env_kwargs must be a mapping, got {merged!r}")
+    for key, value in (overrides or {}).items():
+        if isinstance(value, dict) and isinstance(merged.get(key), dict):
+            merged[key] = {**merged[key], **value}
+        else:
+            merged[key] = value
+    return merged
+
+
+def algorithm_kwargs(hyperparams: dict) -> dict:
+    """The part of the hyperparameters passed to the SB3 algorithm's constructor."""
+    return {k: copy.deepcopy(v) for k, v in hyperparams.items() if k not in NON_ALGORITHM_KEYS}

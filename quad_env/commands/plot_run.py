@@ -1,0 +1,34 @@
+"""``quadtrack plot-run``: the learning curve of one or more run folders.
+
+Example::
+
+    quadtrack plot-run runs/residual-sac runs/pure-sac --labels residual "pure RL" --out docs/figures/learning_curve.png
+
+Three panels over environment steps: the mean evaluation return, the mean tracking RMSE and
+the mean chattering index of the evaluations during training (``evaluations.csv`` of each
+run folder).
+"""
+
+from __future__ import annotations
+
+
+def add_parser(subparsers):
+    p = subparsers.add_parser("plot-run", help="learning curve (evaluation return, tracking RMSE) of run folders",
+                              description=__doc__.split("\n\n")[0])
+    p.add_argument("runs", nargs="+", help="run folders (from quadtrack train)")
+    p.add_argument("--labels", nargs="*", default=None, help="legend labels, one per run folder")
+    p.add_argument("--out", default=None, help="PNG path (default <first run>/learning_curve.png)")
+    p.add_argument("--title", default=None)
+    p.set_defaults(func=run)
+    return p
+
+
+def run(args) -> int:
+    from pathlib import Path
+
+    from agents.plots import plot_learning_curves
+
+    out = args.out or str(Path(args.runs[0]) / "learning_curve.png")
+    path = plot_learning_curves(args.runs, out, labels=args.labels, title=args.title)
+    print(f"wrote {path}")
+    return 0

@@ -1,0 +1,75 @@
+r"""``quadtrack train``: train a residual (or pure-RL) agent with SAC, TD3 or PPO.
+
+Example (the shipped residual policy)::
+
+    quadtrack train --algo sac --env QuadResidualBenchmark-v0 --timesteps 200000 --seed 0 --n-envs 4 \
+        --eval-freq 5000 --eval-episodes 10 --out runs/residual-sac
+
+Hyperparameters come from ``agents/hyperparams/<algo>.yml`` (entry of the environment id,
+including its ``env_kwargs``); ``--hyperparams k=v`` overrides them and ``--env-kwargs k=v``
+overrides single ``gym.make`` keyword arguments; values are read as YAML (``3``, ``0.5``,
+``[64, 64]``, ``{net_arch: [32, 32]}``), never evaluated. ``--resume`` continues the run in
+``--out`` from its last checkpoint (``--timesteps`` may be raised).
+"""
+
+from __future__ import annotations
+
+
+def add_parser(subparsers):
+    p = subparsers.add_parser("train", help="train a residual-RL agent (SAC, TD3, PPO)",
+                              description=__doc__.split("\n\n")[0])
+    p.add_argument("--algo", choices=("sac", "td3", "ppo"), default="sac", help="algorithm (default sac)")
+    p.add_argument("--env", default="QuadTrackingResidual-v0", help="Gymnasium id (default QuadTrackingResidual-v0)")
+    p.add_argument("--env-kwargs", nargs="*", default=[], metavar="K=V", help="gym.make keyword arguments")
+    p.add_argument("--timesteps", type=int, default=None,
+                   help="total environment steps (default: the YAML's n_timesteps)")
+    p.add_argument("--seed", type=int, default=0, help="base seed (training seeds seed + i, below 100000)")
+    p.add_argument("--n-envs", type=int, default=None,
+                   help="training sub-environments (default: the YAML's n_envs or 1)")
+    p.add_argument("--out", default=None, help="run folder (default runs/<algo>-<env>)")
+    p.add_argument("--resume", action="store_true", help="continue the run in --out from its last checkpoint")
+    p.add_argument("--hyperparams", nargs="*", default=[], metavar="K=V", help="override hyperparameters")
+    p.add_argument("--eval-freq", type=int, default=10_000, help="steps between evaluations (default 10000)")
+    p.add_argument("--checkpoint-freq", type=int, default=50_000,
+                   help="steps between checkpoints, with the replay buffer (default 50000)")
+    p.add_argument("--eval-episodes", type=int, default=5, help="episodes per evaluation (default 5)")
+    p.add_argument("--device", default="cpu", help="torch device (default cpu)")
+    p.add_argument("--threads", type=int, default=1, help="torch threads (default 1)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=run)
+    return p
+
+
+def run(args) -> int:
+    from agents.config import TrainConfig, merge_env_kwargs, parse_key_values, resolve_hyperparams
+
+    out = args.out or f"runs/{args.algo}-{args.env.split(':')[-1]}"
+    if args.resume:
+        from pathlib import Path
+
+        from agents.train import train
+
+        saved = TrainConfig.load(Path(out) / "config.yml") if (Path(out) / "config.yml").exists() else None
+        if saved is None:
+            raise ValueError(f"nothing to resume in {out}: no config.yml")
+        saved.out = out  # the folder may have moved since it was written
+        if args.timesteps is not None:
+            saved.timesteps = args.timesteps
+        saved.progress = not args.no_progress
+        summary = train(saved, resume=True)
+    else:
+        from agents.train import train
+
+        hyper = resolve_hyperparams(args.algo, args.env, parse_key_values(args.hyperparams, "--hyperparams"))
+        timesteps = args.timesteps if args.timesteps is not None else int(float(hyper.get("n_timesteps", 100_000)))
+        n_envs = args.n_envs if args.n_envs is not None else int(hyper.get("n_envs", 1))
+        env_kwargs = merge_env_kwargs(hyper, parse_key_values(args.env_kwargs, "--env-kwargs"))
+        config = TrainConfig(algo=args.algo, env_id=args.env, env_kwargs=env_kwargs,
+                             timesteps=timesteps, seed=args.seed, n_envs=n_envs, out=out, hyperparams=hyper,
+                             eval_freq=args.eval_freq, eval_episodes=args.eval_episodes,
+                             checkpoint_freq=args.checkpoint_freq, device=args.device,
+                             torch_threads=args.threads, progress=not args.no_progress)
+        summary = train(config)
+    print(f"trained {summary['steps']} steps in {summary['wall_s']:.0f} s; best eval return "
+          f"{summary['best_return']:.4g}; run folder {summary['out']}")
+    return 0

@@ -1,0 +1,368 @@
+"""Residual-RL agents: smoke training, save/load, zero residual = expert, evaluation JSON, resume.
+
+Kept short: one-second episodes of the residual benchmark, a few hundred training steps.
+"""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+pytest.importorskip("stable_baselines3")
+pytest.importorskip("torch")
+
+from agents.config import (EVAL_SEED_BASE, HELDOUT_SEED_BASE, TrainConfig, merge_env_kwargs,  # noqa: E402
+                           parse_key_values, resolve_hyperparams)
+from agents.evaluate import METRIC_KEYS, evaluate, run_episodes, zero_policy  # noqa: E402
+from agents.residual import build_model, load_model  # noqa: E402
+from agents.train import read_evaluations, train  # noqa: E402
+from quad_env.cli import main  # noqa: E402
+
+ENV_ID = "QuadTrackingResidual-v0"
+# the residual benchmark, with one-second episodes so that the tests stay short
+SHORT = {"preset": "residual-benchmark", "duration": 1.0}
+SMOKE = {
+    "sac": {"learning_starts": 100, "batch_size": 32, "buffer_size": 2000},
+    "td3": {"learning_starts": 100, "batch_size": 32, "buffer_size": 2000},
+    "ppo": {"n_steps": 64, "batch_size": 64, "n_epochs": 2},
+}
+
+
+def _config(tmp_path, algo="sac", timesteps=300, name=None, **kw):
+    hyper = resolve_hyperparams(algo, ENV_ID, SMOKE[algo])
+    env_kwargs = merge_env_kwargs(hyper, SHORT)  # the YAML's reward and authority + the short benchmark
+    return TrainConfig(algo=algo, env_id=ENV_ID, env_kwargs=env_kwargs, timesteps=timesteps, seed=0, n_envs=2,
+                       out=str(tmp_path / (name or algo)), hyperparams=hyper, eval_freq=200, eval_episodes=2,
+                       progress=False, **kw)
+
+
+def _vector_env(n):
+    from agents.environments import make_vector_env
+
+    return make_vector_env(ENV_ID, n, SHORT)
+
+
+@pytest.fixture(scope="module")
+def sac_run(tmp_path_factory):
+    """One short SAC run shared by the tests that need a trained model."""
+    tmp = tmp_path_factory.mktemp("sac")
+    config = _config(tmp, "sac", timesteps=300)
+    summary = train(config)
+    return config, summary
+
+
+# --------------------------------------------------------------------------------------
+# Training
+# --------------------------------------------------------------------------------------
+def test_smoke_training_sac_writes_the_run_folder(sac_run):
+    config, summary = sac_run
+    out = __import__("pathlib").Path(config.out)
+    assert summary["steps"] == 300
+    for name in ("config.yml", "best_model.zip", "final_model.zip", "evaluations.csv", "checkpoints/latest.json"):
+        assert (out / name).exists(), name
+    assert any((out / "tb").rglob("events.out.tfevents.*"))
+    saved = TrainConfig.load(out / "config.yml")
+    assert saved.hyperparams == config.hyperparams and saved.env_kwargs == config.env_kwargs
+    assert saved.env_kwargs["preset"] == "residual-benchmark" and saved.hyperparams["frame_stack"] == 2
+    side = json.loads((out / "best_model.json").read_text())  # what evaluation needs to feed the policy
+    assert side["env_kwargs"] == config.env_kwargs and side["frame_stack"] == 2
+    assert len(side["obs_normalization"]["mean"]) == 2 * 45
+    rows = read_evaluations(out / "evaluations.csv")
+    assert [r["steps"] for r in rows] == [0, 200, 300]
+    assert all(np.isfinite(r["rmse_mean"]) for r in rows)
+    latest = json.loads((out / "checkpoints" / "latest.json").read_text())
+    assert latest["steps"] == 300 and (out / "checkpoints" / latest["replay_buffer"]).exists()
+
+
+@pytest.mark.parametrize("algo", ["td3", "ppo"])
+def test_smoke_training_td3_ppo(tmp_path, algo):
+    config = _config(tmp_path, algo, timesteps=256)
+    summary = train(config)
+    assert summary["steps"] >= 256
+    from agents.policy import load_policy, model_policy
+
+    model, spec = load_policy(tmp_path / algo / "final_model.zip")
+    assert spec.algo == algo and model.num_timesteps == summary["steps"]
+    env = _vector_env(2)
+    obs, _ = env.reset(seed=[HELDOUT_SEED_BASE, HELDOUT_SEED_BASE + 1])
+    action = model_policy(model, env.single_observation_space, spec.normalizer())(obs)
+    assert action.shape == (2, 6) and np.all(np.abs(action) <= 1)
+    env.close()
+
+
+def test_resume_continues_the_step_count(sac_run, tmp_path):
+    import shutil
+
+    config, _ = sac_run
+    run = tmp_path / "resumed"
+    shutil.copytree(config.out, run)
+    assert main(["train", "--out", str(run), "--resume", "--timesteps", "500", "--no-progress"]) == 0
+    latest = json.loads((run / "checkpoints" / "latest.json").read_text())
+    assert latest["steps"] == 500 and latest["starts"] == 1
+    model = load_model(run / "checkpoints" / latest["model"])
+    assert model.num_timesteps == 500
+    model.load_replay_buffer(run / "checkpoints" / latest["replay_buffer"])
+    assert model.replay_buffer.pos * model.replay_buffer.n_envs == 500  # no transition lost
+    steps = [r["steps"] for r in read_evaluations(run / "evaluations.csv")]
+    assert steps == [0, 200, 300, 400, 500]
+    # a finished run cannot be resumed without more steps; a fresh run cannot overwrite it
+    assert main(["train", "--out", str(run), "--resume", "--no-progress"]) == 2
+    assert main(["train", "--out", str(run), "--timesteps", "100", "--no-progress"]) == 2
+    assert main(["train", "--out", str(tmp_path / "empty"), "--resume", "--no-progress"]) == 2
+
+
+def test_an_interrupted_run_keeps_what_it_collected_and_resumes(tmp_path, monkeypatch):
+    from agents.residual import ResidualSAC
+
+    original = ResidualSAC.train
+
+    def interrupted_train(self, *args, **kwargs):
+        if self.num_timesteps >= 250:
+            raise KeyboardInterrupt
+        return original(self, *args, **kwargs)
+
+    monkeypatch.setattr(ResidualSAC, "train", interrupted_train)
+    config = _config(tmp_path, "sac", timesteps=400, name="interrupted")
+    with pytest.raises(KeyboardInterrupt):
+        train(config)
+    out = tmp_path / "interrupted"
+    latest = json.loads((out / "checkpoints" / "latest.json").read_text())
+    assert latest["steps"] >= 250
+    # a save that died before latest.json was replaced leaves stray files: they are ignored
+    (out / "checkpoints" / "model_999.zip").write_bytes(b"not a zip")
+    monkeypatch.setattr(ResidualSAC, "train", original)
+    assert main(["train", "--out", str(out), "--resume", "--no-progress"]) == 0
+    model = load_model(out / "final_model.zip")
+    assert model.num_timesteps == 400
+    model.load_replay_buffer(out / "checkpoints" / json.loads((out / "checkpoints" / "latest.json").read_text())
+                             ["replay_buffer"])
+    assert model.replay_buffer.pos * model.replay_buffer.n_envs == 400
+
+
+# --------------------------------------------------------------------------------------
+# Residual practice
+# --------------------------------------------------------------------------------------
+@pytest.mark.parametrize("algo", ["sac", "td3", "ppo"])
+def test_zero_initialised_actor_outputs_a_zero_residual(algo):
+    from agents.environments import make_training_vec_env
+
+    env = make_training_vec_env(ENV_ID, 1, 0, SHORT)
+    model = build_model(algo, env, resolve_hyperparams(algo, ENV_ID, SMOKE[algo]), seed=0)
+    obs = np.random.default_rng(0).uniform(-1, 1, (8,) + env.observation_space.shape).astype(np.float32)
+    action, _ = model.predict(obs, deterministic=True)
+    assert np.array_equal(action, np.zeros_like(action))
+    env.close()
+
+
+def test_warmup_is_a_small_noise_around_zero_not_uniform():
+    from agents.environments import make_training_vec_env
+
+    env = make_training_vec_env(ENV_ID, 4, 0, SHORT)
+    hyper = resolve_hyperparams("sac", ENV_ID, {"learning_starts": 10_000, "warmup_noise_std": 0.05})
+    model = build_model("sac", env, hyper, seed=0)
+    actions = np.concatenate([model._sample_action(10_000, None, 4)[0] for _ in range(200)])
+    assert abs(actions.mean()) < 0.01 and 0.04 < actions.std() < 0.06
+    model.warmup = "uniform"  # SB3's behaviour, for contrast
+    actions = np.concatenate([model._sample_action(10_000, None, 4)[0] for _ in range(200)])
+    assert actions.std() > 0.5
+    env.close()
+
+
+def test_save_load_predict_round_trip(sac_run, tmp_path):
+    config, _ = sac_run
+    model = load_model(__import__("pathlib").Path(config.out) / "final_model.zip")
+    obs = np.random.default_rng(1).uniform(-1, 1, (5,) + model.observation_space.shape).astype(np.float32)
+    before, _ = model.predict(obs, deterministic=True)
+    model.save(tmp_path / "copy.zip")
+    again = load_model(tmp_path / "copy.zip")
+    after, _ = again.predict(obs, deterministic=True)
+    np.testing.assert_array_equal(before, after)
+    assert again.warmup == "zero" and again.num_timesteps == model.num_timesteps
+
+
+# --------------------------------------------------------------------------------------
+# Evaluation
+# --------------------------------------------------------------------------------------
+def test_evaluation_with_a_zero_residual_equals_the_expert():
+    from agents.environments import make_training_vec_env
+
+    env = make_training_vec_env(ENV_ID, 1, 0, SHORT)
+    model = build_model("sac", env, resolve_hyperparams("sac", ENV_ID), seed=0)
+    result = evaluate(ENV_ID, SHORT, model, episodes=3)
+    assert result["policies"]["residual"] == result["policies"]["expert"]
+    # the comparison can fail: a constant residual changes the episodes
+    import torch
+
+    with torch.no_grad():
+        model.actor.mu.bias.fill_(0.5)
+    result = evaluate(ENV_ID, SHORT, model, episodes=3)
+    assert result["policies"]["residual"]["rmse"] != result["policies"]["expert"]["rmse"]
+    env.close()
+
+
+def test_evaluation_feeds_the_policy_as_training_did():
+    """Frame stacking and frozen VecNormalize statistics on the evaluation side equal SB3's wrappers."""
+    from agents.environments import make_training_vec_env, normalize_options
+    from agents.policy import ObsNormalizer, model_policy
+
+    seed = HELDOUT_SEED_BASE
+    venv = make_training_vec_env(ENV_ID, 2, seed, SHORT, frame_stack=2, normalize=normalize_options(True))
+    model = build_model("sac", venv, resolve_hyperparams("sac", ENV_ID, {"residual_zero_init": False}), seed=0)
+    obs = venv.reset()
+    rng = np.random.default_rng(0)
+    actions = [rng.uniform(-0.2, 0.2, (2, 6)).astype(np.float32) for _ in range(30)]
+    for a in actions[:10]:  # move the running statistics away from (0, 1)
+        obs, *_ = venv.step(a)
+    venv.training = False
+    normalizer = ObsNormalizer.from_vec_normalize(venv)
+    assert not np.allclose(normalizer.mean, 0.0)
+    # replay the same episodes from their start on the evaluation side
+    venv.seed(seed)
+    obs = venv.reset()
+    env = _vector_env(2)
+    raw, _ = env.reset(seed=[seed, seed + 1])
+    policy = model_policy(model, env.single_observation_space, normalizer)
+    for a in actions:
+        expected, _ = model.predict(obs, deterministic=True)
+        np.testing.assert_allclose(policy(raw), expected, atol=1e-6)
+        obs, *_ = venv.step(a)
+        raw, *_ = env.step(a)
+    venv.close()
+    env.close()
+
+
+def test_episode_records_come_from_info():
+    env = _vector_env(2)
+    seeds = [HELDOUT_SEED_BASE, HELDOUT_SEED_BASE + 1]
+    episodes = run_episodes(env, seeds, zero_policy(env.action_space))
+    for ep in episodes:
+        assert ep.error.shape == (100, 6) and ep.control.shape == (100, 6) and not ep.diverged
+    again = run_episodes(env, seeds, zero_policy(env.action_space))
+    np.testing.assert_array_equal(episodes[1].control, again[1].control)  # seeded episodes repeat
+    assert not np.array_equal(episodes[0].error, episodes[1].error)
+    env.close()
+
+
+def test_evaluate_json_has_the_documented_fields(sac_run, capsys):
+    config, _ = sac_run
+    model = f"{config.out}/best_model.zip"
+    code = main(["evaluate", "--model", model, "--episodes", "2", "--json", "--env-kwargs", "duration=1.0"])
+    assert code == 0
+    result = json.loads(capsys.readouterr().out)
+    assert set(result) == {"episodes", "policies"} and result["episodes"] == 2
+    assert set(result["policies"]) == {"expert", "residual"}
+    for stats in result["policies"].values():
+        assert set(stats) == set(METRIC_KEYS) | {"diverged_share"}
+        for key in METRIC_KEYS:
+            assert set(stats[key]) == {"mean", "std"} and stats[key]["mean"] >= 0
+        assert 0.0 <= stats["diverged_share"] <= 1.0
+    # pure RL only when given (here: the same zip flown on QuadTracking-v0 would not fit its
+    # observation, so train a tiny pure-RL model)
+    code = main(["evaluate", "--model", model, "--episodes", "2"])
+    assert code == 0
+    assert "residual vs expert" in capsys.readouterr().out
+
+
+def test_evaluate_pure_rl(tmp_path, capsys):
+    # a pure-RL model that has not learned yet and commands hover (zero output): it stays in
+    # the safe box for the short episodes, so its metrics exist
+    hyper = resolve_hyperparams("sac", "QuadTracking-v0", {**SMOKE["sac"], "learning_starts": 1000,
+                                                           "residual_zero_init": True, "warmup": "zero"})
+    config = TrainConfig(algo="sac", env_id="QuadTracking-v0", env_kwargs=dict(SHORT), timesteps=100, n_envs=1,
+                         out=str(tmp_path / "pure"), hyperparams=hyper, eval_freq=100, eval_episodes=1,
+                         progress=False)
+    train(config)
+    res = tmp_path / "residual.zip"
+    from agents.environments import make_training_vec_env
+
+    env = make_training_vec_env(ENV_ID, 1, 0, SHORT)
+    build_model("sac", env, resolve_hyperparams("sac", ENV_ID), seed=0).save(res)
+    env.close()
+    code = main(["evaluate", "--model", str(res), "--pure-rl", str(tmp_path / "pure" / "final_model.zip"),
+                 "--episodes", "3", "--json", "--env-kwargs", "preset=residual-benchmark", "duration=1.0"])
+    assert code == 0
+    result = json.loads(capsys.readouterr().out)
+    assert set(result["policies"]) == {"expert", "residual", "pure_rl"}
+    pure = result["policies"]["pure_rl"]
+    assert pure["diverged_share"] < 1 and pure["rmse"]["std"] > 0  # the randomised benchmark episodes
+
+
+def test_bad_input_exits_with_status_2(sac_run, capsys):
+    config, _ = sac_run
+    model = f"{config.out}/best_model.zip"
+    assert main(["evaluate", "--model", model, "--seed", "5"]) == 2  # not held out
+    assert main(["evaluate", "--model", model, "--env-kwargs", "nonsense"]) == 2
+    assert main(["evaluate", "--model", str(config.out) + "/missing.zip"]) == 2
+    assert main(["train", "--algo", "sac", "--hyperparams", "warmup=sideways", "--out", "x"]) == 2
+    err = capsys.readouterr().err
+    assert "Traceback" not in err and err.count("\n") == 4
+
+
+# --------------------------------------------------------------------------------------
+# Configuration
+# --------------------------------------------------------------------------------------
+def test_key_values_are_yaml_never_python():
+    parsed = parse_key_values(["n=3", "x=0.5", "r=butterfly", "a=[64, 64]", "p={net_arch: [32, 32]}",
+                               "evil=__import__('os').system('true')"])
+    assert parsed == {"n": 3, "x": 0.5, "r": "butterfly", "a": [64, 64], "p": {"net_arch": [32, 32]},
+                      "evil": "__import__('os').system('true')"}
+    with pytest.raises(ValueError, match="key=value"):
+        parse_key_values(["novalue"])
+
+
+def test_yaml_env_kwargs_merge_under_the_command_line():
+    hyper = resolve_hyperparams("sac", "QuadResidualBenchmark-v0")
+    merged = merge_env_kwargs(hyper, {"reward_weights": {"position": 1.0}, "duration": 2.0})
+    assert merged["reward_weights"]["position"] == 1.0 and merged["reward_weights"]["smoothness"] == 0.05
+    assert merged["duration"] == 2.0 and merged["residual_scale"] == [10, 10, 10, 0, 0, 0]
+
+
+def test_pure_rl_flies_the_same_scenario_without_the_expert_keywords():
+    from agents.evaluate import pure_rl_env_kwargs
+
+    kwargs = {"preset": "residual-benchmark", "residual_scale": 3.0, "expert": "cntsmc", "duration": 2.0}
+    assert pure_rl_env_kwargs(ENV_ID, kwargs, {"action_scale": 15.0}) == {
+        "preset": "residual-benchmark", "duration": 2.0, "action_scale": 15.0}
+    # the benchmark's id carries its preset in the registration: the pure-RL episodes keep it
+    assert pure_rl_env_kwargs("QuadResidualBenchmark-v0", {"residual_scale": 3.0}) == {"preset": "residual-benchmark"}
+
+
+def test_hyperparameter_files_and_overrides():
+    for algo in ("sac", "td3", "ppo"):
+        for env_id in (ENV_ID, "QuadResidualBenchmark-v0", "QuadTracking-v0", "quad_env:QuadTrackingResidual-v0"):
+            hyper = resolve_hyperparams(algo, env_id)
+            assert hyper["policy"] == "MlpPolicy" and "net_arch" in hyper["policy_kwargs"]
+    hyper = resolve_hyperparams("sac", ENV_ID, {"policy_kwargs": {"net_arch": [8]}, "learning_rate": 0.1})
+    assert hyper["policy_kwargs"]["net_arch"] == [8] and hyper["learning_rate"] == 0.1
+    assert resolve_hyperparams("sac", "QuadTracking-v0")["warmup"] == "uniform"  # pure RL: SB3's warm-up
+
+
+def test_seed_ranges_do_not_overlap():
+    config = TrainConfig(seed=EVAL_SEED_BASE - 4, n_envs=4)
+    config.validate()
+    config.starts = 1  # a resume would step into the evaluation seeds
+    with pytest.raises(ValueError, match="below"):
+        config.validate()
+    assert EVAL_SEED_BASE + 1000 < HELDOUT_SEED_BASE
+
+
+def test_plot_run(sac_run, tmp_path):
+    config, _ = sac_run
+    out = tmp_path / "curve.png"
+    assert main(["plot-run", config.out, "--labels", "residual", "--out", str(out)]) == 0
+    assert out.stat().st_size > 10_000
+
+
+def test_the_shipped_policy_loads_and_flies(capsys):
+    from agents.evaluate import pretrained_paths
+
+    zip_path, json_path = pretrained_paths()
+    assert zip_path.stat().st_size < 1_000_000  # small networks
+    info = json.loads(json_path.read_text())
+    assert info["env_id"] == "QuadResidualBenchmark-v0" and info["training"]["total_steps"] <= 200_000
+    assert main(["evaluate", "--pretrained", "--episodes", "2", "--json", "--env-kwargs", "duration=2.0"]) == 0
+    result = json.loads(capsys.readouterr().out)
+    expert, residual = result["policies"]["expert"], result["policies"]["residual"]
+    assert residual["chattering"]["mean"] < expert["chattering"]["mean"]  # it does something, and helps
