@@ -100,8 +100,9 @@ def _closed_loop(kind, cp, pn, pp, x0, cs0, ref_table, dist, dt, n_sub, n_steps,
                     rec_x[r, i] = x0[i]
 
 
-BLOCK_SIZE = 32
-"""Drones per block of the vectorised ARPTNSMC loop (lane-wise arrays that stay in cache)."""
+BLOCK_SIZE = 128
+"""Largest number of drones per block of the vectorised ARPTNSMC loop (lane-wise arrays
+that stay in cache); smaller batches are cut into at least four blocks per thread."""
 MIN_BLOCK_DRONES = 4
 """Below this many drones the per-drone loop is faster than the lane-wise one."""
 
@@ -199,6 +200,11 @@ def _closed_loop_arptnsmc(cp, pn, pp, x0, cs0, ref_table, dist, dt, n_sub, n_ste
                         rec_s[r, i] = rec_s[first - 1, i]
                     else:
                         rec_x[r, i] = x0[i]
+
+
+def _block_size(n: int) -> int:
+    per_thread = -(-n // (4 * numba.get_num_threads()))
+    return int(min(BLOCK_SIZE, max(8, per_thread)))
 
 
 @dataclass
@@ -374,7 +380,7 @@ def simulate(controller: Controller, reference="butterfly", disturbance=None, x0
         _closed_loop_arptnsmc(controller.parameter_vector(), controller.nominal.as_array(), plant.as_array(),
                               x, np.ascontiguousarray(controller.state), ref_table, dist_tab, dt, substeps,
                               n_steps, divergence_limit, record_every, rec_x, rec_u, rec_s, final_x, status,
-                              steps, BLOCK_SIZE)
+                              steps, _block_size(n))
     elif controller.kind >= 0:
         _closed_loop(controller.kind, controller.parameter_vector(), controller.nominal.as_array(),
                      plant.as_array(), x, np.ascontiguousarray(controller.state), ref_table, dist_tab,
