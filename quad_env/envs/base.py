@@ -1,0 +1,164 @@
+"""What the two single environments share: spaces, reset, step, info, rendering.
+
+:class:`QuadEnvBase` holds a :class:`~quad_env.envs.batch.DroneBatch` of one drone and
+runs the serial compiled kernels; the subclasses :class:`~quad_env.envs.tracking.QuadTrackingEnv`
+and :class:`~quad_env.envs.residual.QuadTrackingResidualEnv` only choose ``residual`` and
+carry the documentation.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from quad_env.envs.batch import DroneBatch
+from quad_env.envs.core import OBS_PREV_ACTION, EnvParams, make_env_params
+from quad_env.envs.episode import draw_episode
+
+
+def observation_space(params: EnvParams) -> spaces.Box:
+    """Box of the (clipped) observation: [-obs_clip, obs_clip], the previous action in [-1, 1]."""
+    high = np.full(params.obs_size, params.obs_clip, dtype=np.float32)
+    high[OBS_PREV_ACTION:OBS_PREV_ACTION + 6] = 1.0
+    return spaces.Box(-high, high, dtype=np.float32)
+
+
+def action_space() -> spaces.Box:
+    """Box [-1, 1]^6 of the normalised action."""
+    return spaces.Box(-1.0, 1.0, shape=(6,), dtype=np.float32)
+
+
+def check_action(action, shape: tuple) -> np.ndarray:
+    """The action as float64 (the kernel clips it to [-1, 1]); ValueError for a wrong shape or a
+    non-finite entry."""
+    try:
+        a = np.asarray(action, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"action must be numbers of shape {shape}, got {type(action).__name__}") from None
+    if a.shape != shape:
+        raise ValueError(f"action must have shape {shape}, got {a.shape}")
+    total = float(a.sum())
+    if not math.isfinite(total) and not np.all(np.isfinite(a)):
+        bad = np.argwhere(~np.isfinite(a))[0]
+        raise ValueError(f"action has a non-finite entry {a[tuple(bad)]} at index {tuple(int(b) for b in bad)}")
+    return a
+
+
+class QuadEnvBase(gym.Env):
+    """Common implementation of QuadTracking-v0 and QuadTrackingResidual-v0 (see those)."""
+
+    metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 10}
+    residual: bool = False
+
+    def __init__(self, render_mode: str | None = None, **kwargs: Any):
+        if render_mode is not None and render_mode not in self.metadata["render_modes"]:
+            raise ValueError(f"render_mode must be None, 'human' or 'rgb_array', got {render_mode!r}")
+        self.render_mode = render_mode
+        self.params = make_env_params(self.residual, kwargs)
+        self._batch = DroneBatch(self.params, 1, parallel=False)
+        self.observation_space = observation_space(self.params)
+        self.action_space = action_space()
+        self.episode = None
+        self._over = True
+        self._action = np.zeros((1, 6))
+        self._renderer = None
+        self._path: list = []
+
+    # ----------------------------------------------------------------------------------
+    @property
+    def state(self) -> np.ndarray:
+        """The true plant state [Gamma_1; Gamma_2] (grouped), a copy."""
+        return self._batch.x[0].copy()
+
+    @property
+    def measured_state(self) -> np.ndarray:
+        """The noisy state the agent and the expert observe, a copy."""
+        return self._batch.meas[0].copy()
+
+    @property
+    def time(self) -> float:
+        """Time of the current control instant [s]."""
+        return float(self._batch.step_count[0] * self.params.dt)
+
+    @property
+    def reference_row(self) -> np.ndarray:
+        """[Gamma_d, Gamma_d', Gamma_d''] at the current instant, a copy."""
+        return self._batch.reference_row(0).copy()
+
+    @property
+    def reference_name(self) -> str:
+        return self.params.references[int(self._batch.ref_idx[0])].name
+
+    # ----------------------------------------------------------------------------------
+    def _info(self, expert_u: np.ndarray | None) -> dict:
+        b = self._batch
+        err = b.err[0].copy()
+        info = {
+            "error": err,
+            "error_norm": float(np.sqrt(np.einsum("ij,ij->i", b.err, b.err))[0]),  # as the vector env
+            "control": b.ctrl[0].copy(),
+            "diverged": bool(b.diverged[0]),
+            "time": float(b.step_count[0] * self.params.dt),
+        }
+        if self.residual:
+            info["expert_control"] = expert_u
+            info["residual_acceleration"] = b.resacc[0].copy()
+        return info
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        b = self._batch
+        self.episode = draw_episode(self.params, b.tables, self.np_random)
+        b.write_episode(0, self.episode)
+        b.reset_rows()
+        self._over = False
+        info = self._info(b.uexp[0].copy() if self.residual else None)
+        info["reference"] = self.reference_name
+        info["plant_scales"] = tuple(float(v) for v in b.plant_scales[0])
+        if self.render_mode is not None:
+            self._path = [b.x[0, :3].copy()]
+            if self.render_mode == "human":
+                self.render()
+        return b.obs[0].copy(), info
+
+    def step(self, action):
+        if self._over:
+            raise RuntimeError("the episode is over (terminated, truncated or never started): call reset()")
+        a = check_action(action, (6,))
+        b = self._batch
+        self._action[0] = a
+        expert_u = b.uexp[0].copy() if self.residual else None
+        b.step(self._action)
+        terminated = bool(b.terminated[0])
+        truncated = bool(b.truncated[0])
+        self._over = terminated or truncated
+        if self.render_mode is not None:
+            self._path.append(b.x[0, :3].copy())
+            if self.render_mode == "human" and (b.step_count[0] % 10 == 0 or self._over):
+                self.render()
+        return b.obs[0].copy(), float(b.reward[0]), terminated, truncated, self._info(expert_u)
+
+    # ----------------------------------------------------------------------------------
+    def render(self):
+        if self.render_mode is None:
+            gym.logger.warn("render() called without a render_mode; pass render_mode='rgb_array' or 'human'")
+            return None
+        from quad_env.envs.render import TrajectoryRenderer
+
+        if self._renderer is None:
+            self._renderer = TrajectoryRenderer(interactive=self.render_mode == "human",
+                                                title=type(self).__name__)
+        b = self._batch
+        reference = b.tables.ref_tables[int(b.ref_idx[0]), :, :3]
+        path = np.array(self._path) if self._path else np.zeros((0, 3))
+        frame = self._renderer.draw(path, reference, self.reference_name, self.time)
+        return frame if self.render_mode == "rgb_array" else None
+
+    def close(self):
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None

@@ -1,0 +1,102 @@
+"""Speed of the Gymnasium environments, merged into ``quadtrack bench``.
+
+:func:`run_env_benchmarks` measures
+
+* ``env_steps_per_s``: steps per second of ONE environment made with
+  ``gym.make("QuadTrackingResidual-v0")`` (ARPTNSMC expert, 100 Hz, 1 substep, all of
+  Gymnasium's default wrappers), stepping a zero residual through whole episodes
+  (``reset`` included whenever an episode ends);
+* ``vector_env``: for N = 64, 1024 and 4096 drones, ``gym.make_vec(...,
+  vectorization_mode="vector_entry_point")`` of the same id, drone-steps per second
+  (N x steps / wall time) from a fresh reset over the first episode steps (the
+  transient, where ARPTNSMC works hardest, included);
+* ``residual_benchmark_drone_steps_per_s``: the same with 4096 drones of
+  ``preset="residual-benchmark"`` (sensor noise, random disturbances, plant mismatch).
+
+Each figure is the median of several timed runs after a warm-up (compilation excluded).
+"""
+
+from __future__ import annotations
+
+import statistics
+import time
+import warnings
+
+import numpy as np
+
+ENV_ID = "QuadTrackingResidual-v0"
+
+
+def _single_env_rate(steps: int, repeats: int) -> float:
+    import gymnasium as gym
+
+    import quad_env  # noqa: F401
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        env = gym.make(ENV_ID)
+    action = np.zeros(6, dtype=np.float32)
+    env.reset(seed=0)
+    for _ in range(200):  # warm-up (compiles or loads the kernels)
+        env.step(action)
+    rates = []
+    for r in range(repeats):
+        env.reset(seed=r)
+        start = time.perf_counter()
+        for _ in range(steps):
+            _, _, terminated, truncated, _ = env.step(action)
+            if terminated or truncated:
+                env.reset()
+        rates.append(steps / (time.perf_counter() - start))
+    env.close()
+    return statistics.median(rates)
+
+
+def _vector_rate(n: int, steps: int, repeats: int, **kwargs) -> float:
+    import gymnasium as gym
+
+    import quad_env  # noqa: F401
+
+    envs = gym.make_vec(ENV_ID, num_envs=n, vectorization_mode="vector_entry_point", **kwargs)
+    actions = np.zeros((n, 6), dtype=np.float32)
+    envs.reset(seed=0)
+    envs.step(actions)  # warm-up
+    rates = []
+    for r in range(repeats):
+        envs.reset(seed=r)
+        start = time.perf_counter()
+        for _ in range(steps):
+            envs.step(actions)
+        rates.append(n * steps / (time.perf_counter() - start))
+    envs.close()
+    return statistics.median(rates)
+
+
+def run_env_benchmarks(quick: bool = False) -> dict:
+    """Environment speeds (module docstring); ``quick`` shortens every measurement.
+
+    Returns
+    -------
+    dict
+        ``{"env_steps_per_s": x, "vector_env": [{"n": 64, "drone_steps_per_s": x,
+        "steps_per_s": x}, {"n": 1024, ...}, {"n": 4096, ...}],
+        "residual_benchmark_drone_steps_per_s": x}`` (rates in steps or drone-steps per second).
+    """
+    single_steps, repeats = (2000, 3) if quick else (10000, 5)
+    out = {"env_steps_per_s": _single_env_rate(single_steps, repeats)}
+    entries = []
+    for n in (64, 1024, 4096):
+        steps = max(20, (20000 if quick else 200000) // n)
+        rate = _vector_rate(n, steps, repeats)
+        entries.append({"n": n, "drone_steps_per_s": rate, "steps_per_s": rate / n})
+    out["vector_env"] = entries
+    steps = 20 if quick else 50
+    out["residual_benchmark_drone_steps_per_s"] = _vector_rate(4096, steps, repeats, preset="residual-benchmark")
+    return out
+
+
+if __name__ == "__main__":  # pragma: no cover
+    import json
+    import sys
+
+    print(json.dumps(run_env_benchmarks(quick="--quick" in sys.argv), indent=2))

@@ -1,0 +1,586 @@
+"""Static configuration of the tracking environments: :class:`EnvParams` and its arrays.
+
+Gymnax style: everything that does not change during an episode lives in the frozen
+:class:`EnvParams`, built and validated once by :func:`make_env_params` from the keyword
+arguments of ``gym.make``; everything that does lives in the per-drone arrays of
+:class:`quad_env.envs.batch.DroneBatch`, and the compiled kernels of
+:mod:`quad_env.envs.kernels` are functions of (state arrays, params arrays).
+:func:`build_tables` turns the params into the flat arrays the kernels read (the
+configuration vector, reference tables, the shared disturbance table).
+
+The keyword arguments are documented in :data:`KWARG_DOCS` (and in docs/ENVIRONMENTS.md).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import numbers
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from quad_env.params import PAPER_PARAMS, QuadrotorParams
+
+# --------------------------------------------------------------------------------------
+# Layout of the configuration vector read by the kernels
+# --------------------------------------------------------------------------------------
+C_DT = 0
+C_H = 1
+C_NSUB = 2
+C_DELAY = 3
+C_RESIDUAL = 4
+C_OBS_CLIP = 5
+C_DIV_LIMIT = 6
+C_POS_LIMIT = 7
+C_ATT_LIMIT = 8
+C_SPEED_LIMIT = 9
+C_RATE_LIMIT = 10
+C_HORIZON = 11
+C_NOISE_ON = 12
+C_DIST_MODE = 13
+C_REUSE_SLIDING = 14  # 1: the expert (ARPTNSMC) computes s of (15) itself; reuse it
+C_WEIGHTS = 16      # 7 reward weights, in the order of REWARD_TERMS
+C_SURFACE = 23      # tp, alpha, beta, lambda, eps1, iota1, iota2 of the observed surface (15)
+C_SCALE = 30        # 6: action authority (m/s^2, rad/s^2)
+C_OFFSET = 36       # 6: acceleration at zero action (tracking env only)
+C_NOISE = 42        # 12: sensor noise std per state component
+C_SMOOTH = 54       # 6: smoothness normalisation (m/s^2, rad/s^2)
+C_EXPERT_SCALE = 60  # 6: normalisation of the expert's command in the observation
+C_SIZE = 66
+
+DIST_SINUSOID = 0   # per-drone sum of sinusoids (random families)
+DIST_TABLE = 1      # one pre-evaluated table shared by all drones (fixed disturbances)
+
+REWARD_TERMS = ("alive", "position", "attitude", "velocity", "effort", "smoothness", "divergence")
+DEFAULT_REWARD_WEIGHTS = {"alive": 1.0, "position": 1.0, "attitude": 0.25, "velocity": 0.0,
+                          "effort": 0.01, "smoothness": 0.01, "divergence": 100.0}
+DEFAULT_SAFE_BOX = {"position": 3.0, "attitude": 1.2, "speed": 20.0, "rate": 50.0}
+DEFAULT_INITIAL_SPREAD = (0.5, 0.3, 0.2, 0.2)
+DEFAULT_TRACKING_SCALE = 20.0
+DEFAULT_RESIDUAL_SCALE = 5.0
+RANDOM_HYBRID = "random-hybrid"
+HYBRID_RANGE_KEYS = ("offset_range", "amplitude_range", "frequency_range_hz", "n_terms", "per_channel")
+
+# --------------------------------------------------------------------------------------
+# Observation layout
+# --------------------------------------------------------------------------------------
+OBS_ERROR = 0          # eps = Gamma_1 - Gamma_d (measured), m and rad
+OBS_RATE = 6           # eps' = Gamma_2 - Gamma_d' (measured), m/s and rad/s
+OBS_SLIDING = 12       # s = eps' + P2(eps), eq. (15)
+OBS_ATTITUDE = 18      # phi, theta, psi (measured), rad
+OBS_REF_VELOCITY = 21  # Gamma_d', m/s and rad/s
+OBS_REF_ACCEL = 27     # Gamma_d'' / 10, (m/s^2, rad/s^2) / 10
+OBS_PREV_ACTION = 33   # the previous action, in [-1, 1]
+OBS_EXPERT = 39        # residual env: (G u_expert - offset) / expert_obs_scale
+OBS_SIZE_TRACKING = 39
+OBS_SIZE_RESIDUAL = 45
+REF_ACCEL_OBS_SCALE = 10.0
+
+OBS_NAMES = ([f"error_{c}" for c in ("x", "y", "z", "phi", "theta", "psi")]
+             + [f"error_rate_{c}" for c in ("x", "y", "z", "phi", "theta", "psi")]
+             + [f"sliding_{c}" for c in ("x", "y", "z", "phi", "theta", "psi")]
+             + ["phi", "theta", "psi"]
+             + [f"ref_velocity_{c}" for c in ("x", "y", "z", "phi", "theta", "psi")]
+             + [f"ref_accel_{c}" for c in ("x", "y", "z", "phi", "theta", "psi")]
+             + [f"prev_action_{j}" for j in range(6)]
+             + [f"expert_accel_{c}" for c in ("x", "y", "z", "phi", "theta", "psi")])
+
+KWARG_DOCS = {
+    "preset": "name of a scenario in quad_env.envs.presets.PRESETS; explicit kwargs override it",
+    "reference": "a reference name, a Reference, a list of them (one drawn per episode) or 'random' (all)",
+    "disturbance": "None/'none', a number, a paper name, an expression of t, a Disturbance, or "
+                   "'random-hybrid' (drawn per episode)",
+    "disturbance_ranges": "ranges of 'random-hybrid' (offset_range, amplitude_range, "
+                          "frequency_range_hz, n_terms, per_channel)",
+    "onset": "switch-on time of the disturbance [s] (Heaviside), None = always on",
+    "initial_state": "'paper' (the reference's printed state), 'random' (around the reference) or 12 numbers",
+    "initial_state_order": "'interleaved' (as printed in the paper) or 'grouped' for 12 numbers",
+    "initial_spread": "half-widths of 'random' (position m, attitude rad, velocity m/s, rate rad/s)",
+    "expert": "residual env: arptnsmc, arptnsmc-const, cntsmc, ftrznn or a compiled Controller",
+    "expert_kwargs": "residual env: keyword arguments of the expert",
+    "tp": "T_p of ARPTNSMC (the expert's and the observed surface's)",
+    "dt": "control period [s]",
+    "substeps": "RK4 plant steps per control period",
+    "duration": "episode length [s] (truncation)",
+    "action_scale": "tracking env: authority per channel (m/s^2 x3, rad/s^2 x3) of a = +-1",
+    "action_offset": "tracking env: commanded acceleration at a = 0 (default: hover)",
+    "residual_scale": "residual env: residual authority per channel (m/s^2 x3, rad/s^2 x3)",
+    "mass_scale": "plant mass / nominal: a number or a range (low, high) drawn per episode",
+    "inertia_scale": "plant inertias / nominal: number or range",
+    "drag_scale": "plant drag and friction coefficients / nominal: number or range",
+    "plant": "QuadrotorParams of the plant before scaling (default: the nominal)",
+    "nominal": "QuadrotorParams the expert and the action mapping G^-1 use (default: Table II)",
+    "sensor_noise": "Gaussian std: one number, 4 (pos m, att rad, vel m/s, rate rad/s) or 12",
+    "action_delay": "steps between a command and its application to the plant",
+    "reward_weights": "dict overriding " + ", ".join(REWARD_TERMS),
+    "smoothness_scale": "normalisation of the change of commanded acceleration (6 or one number)",
+    "safe_box": "dict overriding position (|eps| m), attitude (|eps| rad), speed (m/s), rate (rad/s)",
+    "divergence_limit": "magnitude of a state entry counted as numerical divergence",
+    "obs_clip": "observation entries are clipped to [-obs_clip, obs_clip]",
+    "expert_obs_scale": "residual env: normalisation of the expert's command in the observation",
+    "max_episode_steps": "vector env: truncation after this many steps (gym.make_vec passes it)",
+}
+
+
+def _err(message: str) -> ValueError:
+    return ValueError(message)
+
+
+def _finite(name: str, value, *, positive: bool = False, nonneg: bool = False) -> float:
+    if isinstance(value, bool) or not isinstance(value, (numbers.Real, np.floating, np.integer)):
+        raise _err(f"{name} must be a number, got {value!r}")
+    v = float(value)
+    if not math.isfinite(v):
+        raise _err(f"{name} must be finite, got {value!r}")
+    if positive and v <= 0:
+        raise _err(f"{name} must be > 0, got {value!r}")
+    if nonneg and v < 0:
+        raise _err(f"{name} must be >= 0, got {value!r}")
+    return v
+
+
+def _vector(name: str, value, n: int, *, positive: bool = False, nonneg: bool = False) -> tuple:
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise _err(f"{name} must be a number or {n} numbers, got {value!r}") from None
+    if arr.ndim == 0:
+        arr = np.full(n, float(arr))
+    if arr.shape != (n,):
+        raise _err(f"{name} must be a number or {n} numbers, got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)):
+        raise _err(f"{name} must be finite, got {arr.tolist()}")
+    if positive and np.any(arr <= 0):
+        raise _err(f"{name} must be > 0, got {arr.tolist()}")
+    if nonneg and np.any(arr < 0):
+        raise _err(f"{name} must be >= 0, got {arr.tolist()}")
+    return tuple(float(v) for v in arr)
+
+
+def _scale_range(name: str, value) -> tuple[float, float]:
+    """A plant scale factor: a number (fixed) or (low, high) drawn uniformly per episode."""
+    if isinstance(value, (numbers.Real, np.floating, np.integer)) and not isinstance(value, bool):
+        v = _finite(name, value, positive=True)
+        return (v, v)
+    try:
+        lo, hi = (float(x) for x in value)
+    except (TypeError, ValueError):
+        raise _err(f"{name} must be a number or a pair (low, high), got {value!r}") from None
+    if not (math.isfinite(lo) and math.isfinite(hi) and 0 < lo <= hi):
+        raise _err(f"{name} must satisfy 0 < low <= high, got {value!r}")
+    return (lo, hi)
+
+
+def _sensor_noise(value) -> tuple:
+    if value is None:
+        return (0.0,) * 12
+    arr = np.asarray(value, dtype=np.float64) if not isinstance(value, str) else None
+    if arr is None:
+        raise _err(f"sensor_noise must be numbers, got {value!r}")
+    if arr.ndim == 0:
+        arr = np.full(12, float(arr))
+    elif arr.shape == (4,):
+        arr = np.repeat(arr, 3)
+    if arr.shape != (12,):
+        raise _err(f"sensor_noise needs one number, 4 (position, attitude, velocity, rate) or 12, "
+                   f"got shape {arr.shape}")
+    if not np.all(np.isfinite(arr)) or np.any(arr < 0):
+        raise _err(f"sensor_noise must be finite and >= 0, got {arr.tolist()}")
+    return tuple(float(v) for v in arr)
+
+
+def _dict_override(name: str, value, defaults: dict) -> dict:
+    if value is None:
+        return dict(defaults)
+    if not isinstance(value, dict):
+        raise _err(f"{name} must be a dict with keys {', '.join(defaults)}, got {value!r}")
+    unknown = [k for k in value if k not in defaults]
+    if unknown:
+        raise _err(f"{name} has no key {unknown[0]!r}; valid keys: {', '.join(defaults)}")
+    out = dict(defaults)
+    for k, v in value.items():
+        out[k] = _finite(f"{name}[{k!r}]", v, nonneg=True)
+    return out
+
+
+@dataclass(frozen=True)
+class EnvParams:
+    """Everything about an environment that stays fixed across episodes (validated).
+
+    Built by :func:`make_env_params`; see :data:`KWARG_DOCS` for the meaning of each field.
+    Ranges are (low, high) pairs; equal ends mean a fixed value.
+    """
+
+    residual: bool
+    references: tuple            # Reference instances; one is drawn per episode when > 1
+    disturbance: Any             # a Disturbance (fixed) or None for the random family
+    random_disturbance: bool
+    disturbance_ranges: tuple    # sorted (key, value) pairs for sample_hybrid_disturbance
+    onset: float | None
+    initial_state: Any           # "paper", "random" or a grouped tuple of 12
+    initial_spread: tuple        # 12 half-widths (grouped layout)
+    expert: Any                  # a compiled Controller (residual env) or None
+    surface: tuple               # tp, alpha, beta, lambda, eps1, iota1, iota2
+    dt: float
+    substeps: int
+    duration: float
+    action_scale: tuple
+    action_offset: tuple
+    mass_scale: tuple
+    inertia_scale: tuple
+    drag_scale: tuple
+    plant: QuadrotorParams
+    nominal: QuadrotorParams
+    sensor_noise: tuple
+    action_delay: int
+    reward_weights: tuple        # in the order of REWARD_TERMS
+    smoothness_scale: tuple
+    safe_box: tuple              # position, attitude, speed, rate
+    divergence_limit: float
+    obs_clip: float
+    expert_obs_scale: tuple
+    max_episode_steps: int | None = None
+    preset: str | None = None
+    kwargs: dict = field(default_factory=dict, compare=False, hash=False)
+
+    @property
+    def n_steps(self) -> int:
+        """Control steps of an episode of ``duration`` seconds."""
+        return max(1, int(round(self.duration / self.dt)))
+
+    @property
+    def horizon(self) -> int:
+        """Steps after which an episode is truncated (duration, or max_episode_steps if shorter)."""
+        if self.max_episode_steps is None:
+            return self.n_steps
+        return min(self.n_steps, int(self.max_episode_steps))
+
+    @property
+    def obs_size(self) -> int:
+        return OBS_SIZE_RESIDUAL if self.residual else OBS_SIZE_TRACKING
+
+    @property
+    def weights(self) -> dict:
+        return dict(zip(REWARD_TERMS, self.reward_weights))
+
+    @property
+    def noise_on(self) -> bool:
+        return any(v > 0 for v in self.sensor_noise)
+
+    @property
+    def reference_names(self) -> tuple:
+        return tuple(r.name for r in self.references)
+
+
+def _references(spec) -> tuple:
+    from quad_env.references import Reference, make_reference, reference_names
+
+    if isinstance(spec, str) and spec.strip().lower() == "random":
+        spec = reference_names()
+    if isinstance(spec, (str, Reference)):
+        spec = [spec]
+    try:
+        items = list(spec)
+    except TypeError:
+        raise _err(f"reference must be a name, a Reference or a list of them, got {spec!r}") from None
+    if not items:
+        raise _err("reference list is empty")
+    return tuple(make_reference(r) for r in items)
+
+
+def _expert(spec, kwargs, tp, nominal):
+    from controllers import make_controller
+    from controllers.base import Controller
+
+    if isinstance(spec, Controller):
+        if kwargs:
+            raise _err("expert_kwargs cannot be combined with a Controller instance")
+        if spec.kind < 0:
+            raise _err("the expert must be a compiled controller (arptnsmc, arptnsmc-const, cntsmc, ftrznn)")
+        return spec
+    if not isinstance(spec, str):
+        raise _err(f"expert must be a controller name or a Controller, got {spec!r}")
+    kw = dict(kwargs or {})
+    key = spec.strip().lower().replace("_", "-")
+    if key.startswith("arptnsmc"):
+        # chi_2 from the designed flow (the controller's default too), pinned so that the
+        # environments' scenarios do not change with the controller's default.
+        kw.setdefault("derivative", "designed")
+        if tp is not None:
+            kw["tp"] = tp
+    elif tp is not None:
+        raise _err(f"tp applies to the ARPTNSMC experts only, not to {spec!r}")
+    kw.setdefault("nominal", nominal)
+    try:
+        return make_controller(key, **kw)
+    except TypeError as exc:
+        raise _err(f"bad expert_kwargs for {spec!r}: {exc}") from None
+
+
+def _surface(expert, tp) -> tuple:
+    from controllers.activations import predefined_time_constant, smoothing_coefficients
+
+    alpha, beta, eps1 = 2.0, 0.2, 0.01
+    t_p = 2.0 if tp is None else _finite("tp", tp, positive=True)
+    if expert is not None and getattr(expert, "name", "") == "arptnsmc":
+        t_p, alpha, beta, eps1 = expert.tp, expert.alpha, expert.beta, expert.eps1
+    lam = predefined_time_constant(alpha, beta)
+    iota1, iota2 = smoothing_coefficients(alpha, beta, eps1)
+    return (float(t_p), float(alpha), float(beta), float(lam), float(eps1), float(iota1), float(iota2))
+
+
+def _initial_state(spec, order) -> Any:
+    from quad_env.references import initial_state_from_order
+
+    if isinstance(spec, str):
+        key = spec.strip().lower()
+        if key not in ("paper", "random"):
+            raise _err(f"initial_state must be 'paper', 'random' or 12 numbers, got {spec!r}")
+        return key
+    x0 = initial_state_from_order(spec, order)
+    if abs(math.cos(x0[3]) * math.cos(x0[4])) < 1e-3:
+        raise _err("initial_state has phi or theta at +-pi/2, where G(Gamma_1) is singular")
+    return tuple(float(v) for v in x0)
+
+
+def _disturbance(spec, onset, ranges):
+    from quad_env.disturbances import make_disturbance, sample_hybrid_disturbance
+
+    if isinstance(spec, str) and spec.strip().lower().replace("_", "-") == RANDOM_HYBRID:
+        r = dict(ranges or {})
+        unknown = [k for k in r if k not in HYBRID_RANGE_KEYS]
+        if unknown:
+            raise _err(f"disturbance_ranges has no key {unknown[0]!r}; valid keys: {', '.join(HYBRID_RANGE_KEYS)}")
+        # validate by drawing once from a throw-away generator
+        sample_hybrid_disturbance(np.random.default_rng(0), **r)
+        return None, True, tuple(sorted(r.items()))
+    if ranges:
+        raise _err("disturbance_ranges applies to disturbance='random-hybrid' only")
+    return make_disturbance(spec, onset=onset), False, ()
+
+
+def make_env_params(residual: bool, kwargs: dict | None = None, *, max_episode_steps=None) -> EnvParams:
+    """Validate the keyword arguments of an environment and build its :class:`EnvParams`.
+
+    ``kwargs["preset"]`` (a name of :data:`quad_env.envs.presets.PRESETS`) supplies
+    defaults that the other keyword arguments override. Raises ``ValueError`` with a one-line
+    message for anything invalid, including an unknown keyword.
+    """
+    from quad_env.envs.presets import PRESETS
+
+    given = dict(kwargs or {})
+    preset = given.pop("preset", None)
+    merged: dict = {}
+    if preset is not None:
+        if preset not in PRESETS:
+            raise _err(f"unknown preset {preset!r}; valid presets: {', '.join(PRESETS)}")
+        merged.update(PRESETS[preset])
+        if "disturbance" in given and "disturbance_ranges" not in given:
+            merged.pop("disturbance_ranges", None)  # the preset's ranges belong to its random family
+    merged.update(given)
+    only_tracking = {"action_scale", "action_offset"}
+    only_residual = {"expert", "expert_kwargs", "residual_scale", "expert_obs_scale"}
+    valid = set(KWARG_DOCS) - {"preset", "max_episode_steps"} - (only_tracking if residual else only_residual)
+    for k in merged:
+        if k not in valid:
+            if k in only_residual or k in only_tracking:
+                other = "QuadTrackingResidual-v0" if k in only_residual else "QuadTracking-v0"
+                raise _err(f"keyword {k!r} belongs to {other}")
+            raise _err(f"unknown keyword {k!r}; valid keywords: {', '.join(sorted(valid))}")
+    g = merged.get
+
+    dt = _finite("dt", g("dt", 0.01), positive=True)
+    substeps = g("substeps", 1)
+    if isinstance(substeps, bool) or not isinstance(substeps, (int, np.integer)) or substeps < 1:
+        raise _err(f"substeps must be an integer >= 1, got {substeps!r}")
+    duration = _finite("duration", g("duration", 10.0), positive=True)
+    if duration < dt:
+        raise _err(f"duration {duration} is shorter than one control period dt = {dt}")
+    nominal = g("nominal", PAPER_PARAMS)
+    if not isinstance(nominal, QuadrotorParams):
+        raise _err("nominal must be a QuadrotorParams")
+    plant = g("plant", nominal)
+    if not isinstance(plant, QuadrotorParams):
+        raise _err("plant must be a QuadrotorParams")
+    tp = g("tp", None)
+    if tp is not None:
+        tp = _finite("tp", tp, positive=True)
+    if residual:
+        expert = _expert(g("expert", "arptnsmc"), g("expert_kwargs", None), tp, nominal)
+        scale = _vector("residual_scale", g("residual_scale", DEFAULT_RESIDUAL_SCALE), 6, nonneg=True)
+        offset = (0.0,) * 6
+        expert_obs_scale = _vector("expert_obs_scale", g("expert_obs_scale", 10.0), 6, positive=True)
+    else:
+        expert = None
+        scale = _vector("action_scale", g("action_scale", DEFAULT_TRACKING_SCALE), 6, positive=True)
+        offset = _vector("action_offset", g("action_offset", (0.0, 0.0, nominal.gravity, 0.0, 0.0, 0.0)), 6)
+        expert_obs_scale = (1.0,) * 6
+    dist, random_dist, ranges = _disturbance(g("disturbance", None), g("onset", None), g("disturbance_ranges", None))
+    onset = g("onset", None)
+    if onset is not None:
+        onset = _finite("onset", onset, nonneg=True)
+    spread4 = _vector("initial_spread", g("initial_spread", DEFAULT_INITIAL_SPREAD), 4, nonneg=True)
+    delay = g("action_delay", 0)
+    if isinstance(delay, bool) or not isinstance(delay, (int, np.integer)) or delay < 0:
+        raise _err(f"action_delay must be an integer >= 0 (steps), got {delay!r}")
+    weights = _dict_override("reward_weights", g("reward_weights", None), DEFAULT_REWARD_WEIGHTS)
+    box = _dict_override("safe_box", g("safe_box", None), DEFAULT_SAFE_BOX)
+    for k, v in box.items():
+        if v <= 0:
+            raise _err(f"safe_box[{k!r}] must be > 0, got {v}")
+    if max_episode_steps is not None:
+        if isinstance(max_episode_steps, bool) or not isinstance(max_episode_steps, (int, np.integer)) \
+                or max_episode_steps < 1:
+            raise _err(f"max_episode_steps must be an integer >= 1, got {max_episode_steps!r}")
+        max_episode_steps = int(max_episode_steps)
+    return EnvParams(
+        residual=bool(residual),
+        references=_references(g("reference", "butterfly")),
+        disturbance=dist,
+        random_disturbance=random_dist,
+        disturbance_ranges=ranges,
+        onset=onset,
+        initial_state=_initial_state(g("initial_state", "paper"), g("initial_state_order", "interleaved")),
+        initial_spread=tuple(np.repeat(spread4, 3).tolist()),
+        expert=expert,
+        surface=_surface(expert, tp),
+        dt=dt,
+        substeps=int(substeps),
+        duration=duration,
+        action_scale=scale,
+        action_offset=offset,
+        mass_scale=_scale_range("mass_scale", g("mass_scale", 1.0)),
+        inertia_scale=_scale_range("inertia_scale", g("inertia_scale", 1.0)),
+        drag_scale=_scale_range("drag_scale", g("drag_scale", 1.0)),
+        plant=plant,
+        nominal=expert.nominal if expert is not None else nominal,
+        sensor_noise=_sensor_noise(g("sensor_noise", None)),
+        action_delay=int(delay),
+        reward_weights=tuple(weights[k] for k in REWARD_TERMS),
+        smoothness_scale=_vector("smoothness_scale", g("smoothness_scale", 10.0), 6, positive=True),
+        safe_box=tuple(box[k] for k in ("position", "attitude", "speed", "rate")),
+        divergence_limit=_finite("divergence_limit", g("divergence_limit", 1e6), positive=True),
+        obs_clip=_finite("obs_clip", g("obs_clip", 10.0), positive=True),
+        expert_obs_scale=expert_obs_scale,
+        max_episode_steps=max_episode_steps,
+        preset=preset,
+        kwargs=merged,
+    )
+
+
+# --------------------------------------------------------------------------------------
+# Arrays for the kernels
+# --------------------------------------------------------------------------------------
+@dataclass
+class EnvTables:
+    """Arrays derived from :class:`EnvParams` once per environment (read-only in the kernels).
+
+    Attributes
+    ----------
+    cfg : (C_SIZE,) configuration vector (indices ``C_*``).
+    kind, cp, pn : the expert's compiled kind (-1: none), parameter vector, nominal params.
+    cs0 : (S,) the expert's internal state at t = 0 (S >= 1).
+    ref_tables : (R, horizon + 1, 18) [Gamma_d, Gamma_d', Gamma_d''] at t = k dt, one per reference.
+    paper_x0 : (R, 12) grouped initial state printed for each reference.
+    dist_table : (horizon, substeps, 3, 6) shared disturbance (DIST_TABLE) or a (1, substeps, 3, 6) dummy.
+    n_terms : K of the per-drone sinusoid arrays (>= 1).
+    base_plant : (16,) the plant's parameter vector before scaling.
+    """
+
+    cfg: np.ndarray
+    kind: int
+    cp: np.ndarray
+    pn: np.ndarray
+    cs0: np.ndarray
+    ref_tables: np.ndarray
+    paper_x0: np.ndarray
+    ref_start: np.ndarray
+    dist_table: np.ndarray
+    dist_mode: int
+    n_terms: int
+    base_plant: np.ndarray
+    fixed_sinusoid: tuple | None = None
+
+
+def build_tables(params: EnvParams) -> EnvTables:
+    """The kernel arrays of ``params`` (reference tables sampled at the control instants)."""
+    from quad_env.references import initial_state_from_order, sample_reference_table
+    from quad_env.simulator import disturbance_table
+
+    horizon = params.horizon
+    times = np.arange(horizon + 1) * params.dt
+    ref_tables = np.ascontiguousarray(np.stack([sample_reference_table(r, times) for r in params.references]))
+    paper_x0 = np.stack([initial_state_from_order(r.paper_initial_state(), "interleaved")
+                         for r in params.references])
+    ref_start = np.ascontiguousarray(ref_tables[:, 0, :12])
+    if params.random_disturbance:
+        dist_mode = DIST_SINUSOID
+        dist_tab = np.zeros((1, params.substeps, 3, 6))
+        r = dict(params.disturbance_ranges)
+        n_terms = max(1, int(r.get("n_terms", 3)))
+    else:
+        dist_mode = DIST_TABLE
+        dist_tab = disturbance_table(params.disturbance, horizon, params.dt, params.substeps)
+        n_terms = 1
+    cfg = np.zeros(C_SIZE)
+    cfg[C_DT] = params.dt
+    cfg[C_H] = params.dt / params.substeps
+    cfg[C_NSUB] = params.substeps
+    cfg[C_DELAY] = params.action_delay
+    cfg[C_RESIDUAL] = 1.0 if params.residual else 0.0
+    cfg[C_OBS_CLIP] = params.obs_clip
+    cfg[C_DIV_LIMIT] = params.divergence_limit
+    cfg[C_POS_LIMIT], cfg[C_ATT_LIMIT], cfg[C_SPEED_LIMIT], cfg[C_RATE_LIMIT] = params.safe_box
+    cfg[C_HORIZON] = horizon
+    cfg[C_NOISE_ON] = 1.0 if params.noise_on else 0.0
+    cfg[C_DIST_MODE] = dist_mode
+    cfg[C_REUSE_SLIDING] = 1.0 if params.expert is not None and params.expert.name == "arptnsmc" else 0.0
+    cfg[C_WEIGHTS:C_WEIGHTS + 7] = params.reward_weights
+    cfg[C_SURFACE:C_SURFACE + 7] = params.surface
+    cfg[C_SCALE:C_SCALE + 6] = params.action_scale
+    cfg[C_OFFSET:C_OFFSET + 6] = params.action_offset
+    cfg[C_NOISE:C_NOISE + 12] = params.sensor_noise
+    cfg[C_SMOOTH:C_SMOOTH + 6] = params.smoothness_scale
+    cfg[C_EXPERT_SCALE:C_EXPERT_SCALE + 6] = params.expert_obs_scale
+    if params.expert is not None:
+        kind = int(params.expert.kind)
+        cp = np.ascontiguousarray(params.expert.parameter_vector(), dtype=np.float64)
+        cs0 = np.ascontiguousarray(params.expert.initial_state(1)[0], dtype=np.float64)
+    else:
+        kind, cp, cs0 = -1, np.zeros(1), np.zeros(0)
+    if cs0.size == 0:
+        cs0 = np.zeros(1)
+    return EnvTables(cfg=cfg, kind=kind, cp=cp, pn=params.nominal.as_array(), cs0=cs0,
+                     ref_tables=ref_tables, paper_x0=paper_x0, ref_start=ref_start,
+                     dist_table=np.ascontiguousarray(dist_tab), dist_mode=dist_mode, n_terms=n_terms,
+                     base_plant=params.plant.as_array())
+
+
+def scaled_plant_vector(base: np.ndarray, mass: float, inertia: float, drag: float) -> np.ndarray:
+    """``QuadrotorParams.scaled(mass, inertia, drag).as_array()`` computed on the flat vector."""
+    from quad_env.params import (P_JX, P_JY, P_JZ, P_KDX, P_KDY, P_KDZ, P_KFX, P_KFY, P_KFZ, P_MASS,
+                                 P_PITCH_DIVISOR)
+
+    p = base.copy()
+    p[P_MASS] = base[P_MASS] * mass
+    for idx in (P_JX, P_JY, P_JZ, P_PITCH_DIVISOR):
+        p[idx] = base[idx] * inertia
+    for idx in (P_KFX, P_KFY, P_KFZ, P_KDX, P_KDY, P_KDZ):
+        p[idx] = base[idx] * drag
+    return p
+
+
+def describe_params(params: EnvParams) -> dict:
+    """A JSON-ready summary of the configuration (for logs and run folders)."""
+    d = {f.name: getattr(params, f.name) for f in dataclasses.fields(params) if f.name != "kwargs"}
+    d["references"] = [r.name for r in params.references]
+    d["disturbance"] = RANDOM_HYBRID if params.random_disturbance else params.disturbance.describe()
+    d["disturbance_ranges"] = dict(params.disturbance_ranges)
+    d["expert"] = params.expert.describe() if params.expert is not None else None
+    d["plant"] = dataclasses.asdict(params.plant)
+    d["nominal"] = dataclasses.asdict(params.nominal)
+    d["reward_weights"] = params.weights
+    d["safe_box"] = dict(zip(("position", "attitude", "speed", "rate"), params.safe_box))
+    return d

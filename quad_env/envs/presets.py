@@ -1,0 +1,61 @@
+"""Named scenarios: sets of environment keyword arguments.
+
+``gym.make("QuadTrackingResidual-v0", preset="residual-benchmark")`` applies one; explicit
+keyword arguments override the preset's. ``QuadResidualBenchmark-v0`` is registered as the
+residual environment with ``preset="residual-benchmark"``.
+
+``residual-benchmark`` (issue 4, item 4)
+    * references: butterfly and Lissajous (Sections V-B, V-C), one drawn per episode;
+    * control at 100 Hz (dt = 0.01 s), one RK4 substep, 10 s episodes;
+    * hybrid sinusoidal disturbances drawn per episode, ``offset + sum_k a_k sin(2 pi f_k t + phi_k)``,
+      three terms, the same on the six channels: offset in [0, 3], amplitudes in [0, 4]
+      (m/s^2 or rad/s^2), frequencies in [0.5, 5] Hz, phases in [0, 2 pi);
+    * the plant's mass and inertia off the nominal (the controller's) values by up to
+      +-20 %, each drawn uniformly per episode;
+    * Gaussian sensor noise on what the expert and the agent measure: std 0.001 m in
+      position, 0.001 rad in attitude, 0.005 m/s in velocity, 0.005 rad/s in angular rate;
+    * the initial state drawn around the reference's start: +-0.1 m, +-0.05 rad,
+      +-0.05 m/s, +-0.05 rad/s (uniform).
+
+    What ARPTNSMC (the default expert) does there, measured over 1024 episodes (seed 1) with
+    a zero residual: the tail (t >= 5 s) tracking RMSE has a median of 0.0019 m (0.0010 m
+    without the noise) and its chattering index on u1..u3 a median of 158 N/s (70 N/s
+    without the noise): ARPTNSMC's high gains already chatter period-2 at 100 Hz, and the
+    noise doubles it. About 2 % of the episodes (1.4 to 2 % in repeated measurements)
+    diverge within the first 0.2 s, mostly plants lighter than nominal by more than about
+    12 %. Two choices keep that share small: from the paper's printed initial states (0.6 m
+    off on the Lissajous curve) about 10 % of the episodes diverge (in the first 5 steps),
+    and with the disturbance ranges of ``sample_hybrid_disturbance``'s defaults (offsets up
+    to 6, amplitudes up to 8) about 6 %.
+"""
+
+from __future__ import annotations
+
+RESIDUAL_BENCHMARK = {
+    "reference": ("butterfly", "lissajous"),
+    "dt": 0.01,
+    "substeps": 1,
+    "duration": 10.0,
+    "disturbance": "random-hybrid",
+    "disturbance_ranges": {
+        "offset_range": (0.0, 3.0),
+        "amplitude_range": (0.0, 4.0),
+        "frequency_range_hz": (0.5, 5.0),
+        "n_terms": 3,
+        "per_channel": False,
+    },
+    "mass_scale": (0.8, 1.2),
+    "inertia_scale": (0.8, 1.2),
+    "sensor_noise": (0.001, 0.001, 0.005, 0.005),
+    "initial_state": "random",
+    "initial_spread": (0.1, 0.05, 0.05, 0.05),
+}
+
+PRESETS: dict[str, dict] = {
+    "residual-benchmark": RESIDUAL_BENCHMARK,
+}
+
+
+def preset_names() -> list[str]:
+    """Names accepted by the ``preset`` keyword."""
+    return list(PRESETS)

@@ -1,0 +1,284 @@
+"""Batched vector environments: N drones stepped by one compiled, parallel call.
+
+:class:`QuadTrackingVectorEnv` and :class:`QuadTrackingResidualVectorEnv` implement
+Gymnasium 1.x's :class:`gymnasium.vector.VectorEnv` for the two tracking environments; they
+are the ``vector_entry_point`` of ``QuadTracking-v0`` and ``QuadTrackingResidual-v0``::
+
+    envs = gym.make_vec("QuadTrackingResidual-v0", num_envs=1024, vectorization_mode="vector_entry_point")
+
+Equivalence with single environments
+------------------------------------
+Drone i has its own ``numpy.random.Generator``, created exactly as ``Env.reset(seed=...)``
+creates one (``gymnasium.utils.seeding.np_random(seed + i)`` for ``reset(seed=seed)``), and
+draws its episodes with the same function as the single environment; the sensor noise is a
+counter-based function of the episode's key (:mod:`quad_env.envs.noise`) and the step is the
+same per-drone kernel. So drone i equals a ``gym.make`` environment seeded ``seed + i``
+step for step, as in ``SyncVectorEnv``, including the autoresets.
+
+Autoreset
+---------
+``autoreset_mode`` (keyword; ``metadata["autoreset_mode"]``): ``"NextStep"`` (default, as
+``SyncVectorEnv``): the step after a drone's episode ended resets it (its reward is 0,
+``terminated = truncated = False``, its action ignored). ``"SameStep"``: a drone whose
+episode ends is reset in the same step; ``infos["final_obs"]`` and ``infos["final_info"]``
+hold its last observation and info. ``"Disabled"``: call ``reset(options={"reset_mask": m})``.
+Episodes are truncated after ``duration`` seconds or ``max_episode_steps`` steps
+(``gym.make_vec`` passes the registration's 1000), whichever comes first.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from gymnasium.utils import seeding
+from gymnasium.vector import AutoresetMode, VectorEnv
+from gymnasium.vector.utils import batch_space
+
+from quad_env.envs.base import action_space, observation_space
+from quad_env.envs.batch import DroneBatch
+from quad_env.envs.core import make_env_params
+from quad_env.envs.episode import draw_episode
+
+
+def _mode(value) -> AutoresetMode:
+    if isinstance(value, AutoresetMode):
+        return value
+    for m in AutoresetMode:
+        if str(value).lower().replace("-", "").replace("_", "") == m.value.lower():
+            return m
+    raise ValueError(f"autoreset_mode must be one of {', '.join(m.value for m in AutoresetMode)}, got {value!r}")
+
+
+class _QuadVectorBase(VectorEnv):
+    residual = False
+
+    def __init__(self, num_envs: int = 1, *, max_episode_steps: int | None = None,
+                 autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP, render_mode: str | None = None,
+                 **kwargs: Any):
+        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
+            raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"the vector environment renders drone 0 with render_mode='rgb_array' only, "
+                             f"got {render_mode!r}")
+        self.num_envs = int(num_envs)
+        self.params = make_env_params(self.residual, kwargs, max_episode_steps=max_episode_steps)
+        self.batch = DroneBatch(self.params, self.num_envs, parallel=True)
+        self.autoreset_mode = _mode(autoreset_mode)
+        self.metadata = {"render_modes": ["rgb_array"], "render_fps": 10, "autoreset_mode": self.autoreset_mode}
+        self.render_mode = render_mode
+        self.single_observation_space = observation_space(self.params)
+        self.single_action_space = action_space()
+        self.observation_space = batch_space(self.single_observation_space, self.num_envs)
+        self.action_space = batch_space(self.single_action_space, self.num_envs)
+        self._rngs: list = [None] * self.num_envs
+        self._seeds: list = [None] * self.num_envs
+        self._autoreset = np.zeros(self.num_envs, dtype=np.bool_)
+        self._action = np.zeros((self.num_envs, 6))
+        self._started = False
+        self._renderer = None
+        self._path: list = []
+        self._masks: dict = {}
+
+    # ----------------------------------------------------------------------------------
+    @property
+    def np_random_seeds(self) -> tuple:
+        """The seed each drone's generator was created from (None: unseeded / not yet)."""
+        return tuple(self._seeds)
+
+    @property
+    def np_random_generators(self) -> tuple:
+        """The per-drone generators (used at resets only)."""
+        return tuple(self._rngs)
+
+    @property
+    def states(self) -> np.ndarray:
+        """True plant states (N, 12), a copy."""
+        return self.batch.x.copy()
+
+    def _draw(self, rows) -> None:
+        b = self.batch
+        for i in rows:
+            ep = draw_episode(self.params, b.tables, self._rngs[i])
+            b.write_episode(int(i), ep)
+
+    def _mask_key(self, key: str) -> np.ndarray:
+        m = self._masks.get(key)
+        if m is None:
+            m = self._masks[key] = np.ones(self.num_envs, dtype=np.bool_)
+        return m.copy()
+
+    def _infos(self, expert_u: np.ndarray | None) -> dict:
+        b = self.batch
+        err = b.err.copy()
+        info = {
+            "error": err,
+            "error_norm": np.sqrt(np.einsum("ij,ij->i", err, err)),
+            "control": b.ctrl.copy(),
+            "diverged": b.diverged.copy(),
+            "time": b.step_count * self.params.dt,
+        }
+        if self.residual:
+            info["expert_control"] = expert_u
+            info["residual_acceleration"] = b.resacc.copy()
+        for key in list(info):
+            info["_" + key] = self._mask_key(key)
+        return info
+
+    # ----------------------------------------------------------------------------------
+    def reset(self, *, seed: int | list | None = None, options: dict | None = None):
+        """Reset all drones (or ``options["reset_mask"]``); ``seed`` int gives drone i ``seed + i``."""
+        if seed is None:
+            seeds = [None] * self.num_envs
+        elif isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
+            seeds = [int(seed) + i for i in range(self.num_envs)]
+        else:
+            seeds = list(seed)
+            if len(seeds) != self.num_envs:
+                raise ValueError(f"seed list must have num_envs = {self.num_envs} entries, got {len(seeds)}")
+        mask = None
+        if options and "reset_mask" in options:
+            mask = np.asarray(options["reset_mask"])
+            if mask.shape != (self.num_envs,) or mask.dtype != np.bool_:
+                raise ValueError(f"options['reset_mask'] must be a bool array of shape ({self.num_envs},)")
+            if not mask.any():
+                raise ValueError("options['reset_mask'] must select at least one drone")
+        rows = np.flatnonzero(mask) if mask is not None else np.arange(self.num_envs)
+        for i in rows:
+            if seeds[i] is not None or self._rngs[i] is None:
+                self._rngs[i], self._seeds[i] = seeding.np_random(seeds[i])
+        self._draw(rows)
+        b = self.batch
+        b.reset_rows(mask)
+        if mask is None:
+            self._autoreset[:] = False
+        else:
+            self._autoreset[mask] = False
+        self._started = True
+        info = self._infos(b.uexp.copy() if self.residual else None)
+        info["reference"] = np.array([self.params.references[int(j)].name for j in b.ref_idx], dtype=object)
+        info["plant_scales"] = b.plant_scales.copy()
+        info["_reference"] = self._mask_key("reference")
+        info["_plant_scales"] = self._mask_key("plant_scales")
+        if self.render_mode is not None and (mask is None or mask[0]):
+            self._path = [b.x[0, :3].copy()]
+        return b.obs.copy(), info
+
+    def _check_actions(self, actions) -> None:
+        try:
+            a = np.asarray(actions, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise ValueError(f"actions must be numbers of shape ({self.num_envs}, 6)") from None
+        if a.shape != (self.num_envs, 6):
+            raise ValueError(f"actions must have shape ({self.num_envs}, 6), got {a.shape}")
+        if not np.all(np.isfinite(a)):
+            i, j = np.argwhere(~np.isfinite(a))[0]
+            raise ValueError(f"actions has a non-finite entry {a[i, j]} at drone {i}, channel {j}")
+        self._action[...] = a  # the kernel clips to [-1, 1]
+
+    def step(self, actions):
+        if not self._started:
+            raise RuntimeError("call reset() before step()")
+        self._check_actions(actions)
+        b = self.batch
+        expert_u = b.uexp.copy() if self.residual else None
+        mode = self.autoreset_mode
+        if mode == AutoresetMode.NEXT_STEP and self._autoreset.any():
+            rows = np.flatnonzero(self._autoreset)
+            self._draw(rows)
+            reset_mask = self._autoreset.copy()
+            b.reset_rows(reset_mask)
+            b.step(self._action, ~reset_mask)
+            if self.residual:
+                expert_u[reset_mask] = b.uexp[reset_mask]
+        else:
+            if mode == AutoresetMode.DISABLED and self._autoreset.any():
+                raise RuntimeError("autoreset is disabled and some episodes are over: reset them with "
+                                   "reset(options={'reset_mask': mask})")
+            b.step(self._action)
+        obs = b.obs.copy()
+        reward = b.reward.copy()
+        terminated = b.terminated.copy()
+        truncated = b.truncated.copy()
+        infos = self._infos(expert_u)
+        done = terminated | truncated
+        if self.render_mode is not None:
+            self._path.append(b.x[0, :3].copy())
+        if mode == AutoresetMode.SAME_STEP and done.any():
+            rows = np.flatnonzero(done)
+            final_obs = np.full(self.num_envs, None, dtype=object)
+            for i in rows:
+                final_obs[i] = obs[i].copy()
+            final_info = {k: v.copy() for k, v in infos.items() if not k.startswith("_")}
+            for k in list(final_info):
+                final_info["_" + k] = done.copy()
+            self._draw(rows)
+            b.reset_rows(done)
+            obs[done] = b.obs[done]
+            infos["final_obs"] = final_obs
+            infos["_final_obs"] = done.copy()
+            infos["final_info"] = final_info
+            infos["_final_info"] = done.copy()
+            if self.render_mode is not None and done[0]:
+                self._path = [b.x[0, :3].copy()]
+        else:
+            self._autoreset = done
+        return obs, reward, terminated, truncated, infos
+
+    # ----------------------------------------------------------------------------------
+    def render(self):
+        if self.render_mode is None:
+            return None
+        from quad_env.envs.render import TrajectoryRenderer
+
+        if self._renderer is None:
+            self._renderer = TrajectoryRenderer(interactive=False, title=f"{type(self).__name__} drone 0")
+        b = self.batch
+        reference = b.tables.ref_tables[int(b.ref_idx[0]), :, :3]
+        path = np.array(self._path) if self._path else np.zeros((0, 3))
+        name = self.params.references[int(b.ref_idx[0])].name
+        return (self._renderer.draw(path, reference, name, float(b.step_count[0] * self.params.dt)),)
+
+    def close_extras(self, **kwargs) -> None:
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None
+
+
+class QuadTrackingVectorEnv(_QuadVectorBase):
+    """N drones of ``QuadTracking-v0`` in one compiled, parallel call (module docstring).
+
+    Parameters
+    ----------
+    num_envs : int
+        Number of drones N.
+    max_episode_steps : int, optional
+        Truncation after this many steps (``gym.make_vec`` passes the registration's).
+    autoreset_mode : {"NextStep", "SameStep", "Disabled"}
+        See the module docstring.
+    render_mode : None or "rgb_array"
+        ``render()`` returns a one-frame tuple showing drone 0.
+    **kwargs
+        The keyword arguments of ``QuadTracking-v0``.
+    """
+
+    residual = False
+
+
+class QuadTrackingResidualVectorEnv(_QuadVectorBase):
+    """N drones of ``QuadTrackingResidual-v0`` in one compiled, parallel call (module docstring).
+
+    Parameters as :class:`QuadTrackingVectorEnv`; ``**kwargs`` are those of
+    ``QuadTrackingResidual-v0`` (``preset="residual-benchmark"`` included).
+    """
+
+    residual = True
+
+
+def make_vector_env(env_id: str = "QuadTrackingResidual-v0", num_envs: int = 1, **kwargs) -> _QuadVectorBase:
+    """The vector environment of a registered id, with the registration's defaults applied."""
+    import gymnasium as gym
+
+    import quad_env  # noqa: F401  (registers the ids)
+
+    return gym.make_vec(env_id, num_envs=num_envs, vectorization_mode="vector_entry_point", **kwargs)

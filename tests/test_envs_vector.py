@@ -1,0 +1,225 @@
+"""Tests of the batched vector environments and the Stable-Baselines3 adapter.
+
+The central claim: the vector environment with N drones equals N single environments
+seeded as Gymnasium's SyncVectorEnv seeds them (sub-environment i gets seed + i), step for
+step, autoresets included.
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from gymnasium.vector import AutoresetMode
+
+import quad_env  # noqa: F401
+from quad_env.envs.vector import QuadTrackingResidualVectorEnv, QuadTrackingVectorEnv
+
+KNOBS = dict(preset="residual-benchmark", drag_scale=(0.7, 1.3), substeps=2)
+# ARPTNSMC diverges within a few steps under a one-step action delay at 100 Hz; CNTSMC copes.
+DELAY_KNOBS = dict(KNOBS, action_delay=1, expert="cntsmc")
+
+
+def sync_and_vector(env_id, n, max_steps, **kwargs):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        sync = gym.make_vec(env_id, num_envs=n, vectorization_mode="sync", max_episode_steps=max_steps, **kwargs)
+        vec = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point",
+                           max_episode_steps=max_steps, **kwargs)
+    return sync, vec
+
+
+def assert_same_step(a, b, keys):
+    for x, y in zip(a[:4], b[:4]):
+        np.testing.assert_array_equal(x, y)
+    for key in keys:
+        np.testing.assert_array_equal(a[4][key], b[4][key], err_msg=key)
+
+
+@pytest.mark.parametrize("env_id, kwargs, keys", [
+    ("QuadTrackingResidual-v0", KNOBS,
+     ("error", "error_norm", "control", "expert_control", "residual_acceleration", "diverged", "time")),
+    ("QuadTrackingResidual-v0", DELAY_KNOBS, ("error", "error_norm", "control", "expert_control", "diverged")),
+    # random actions leave a small safe box: terminations at various steps, then autoresets
+    ("QuadTracking-v0", dict(reference="random", initial_state="random", safe_box={"position": 0.45},
+                             sensor_noise=0.01, disturbance="random-hybrid"), ("error", "control", "diverged")),
+])
+def test_vector_equals_sync_vector_env(env_id, kwargs, keys):
+    n, max_steps = 4, 12
+    sync, vec = sync_and_vector(env_id, n, max_steps, **kwargs)
+    assert vec.metadata["autoreset_mode"] == sync.metadata["autoreset_mode"] == AutoresetMode.NEXT_STEP
+    obs_s, info_s = sync.reset(seed=42)
+    obs_v, info_v = vec.reset(seed=42)
+    np.testing.assert_array_equal(obs_s, obs_v)
+    np.testing.assert_array_equal(info_s["error"], info_v["error"])
+    rng = np.random.default_rng(0)
+    ended = resets = terminated = 0
+    for _ in range(40):
+        actions = rng.uniform(-1, 1, (n, 6)).astype(np.float32)
+        out_s = sync.step(actions)
+        out_v = vec.step(actions)
+        assert_same_step(out_s, out_v, keys)
+        ended += int(np.sum(out_v[2] | out_v[3]))
+        terminated += int(np.sum(out_v[2]))
+        resets += int(np.sum(~(out_v[2] | out_v[3]) & (out_v[1] == 0)))
+    assert ended >= n * 2 and resets >= n  # several episodes ended and were autoreset
+    if env_id == "QuadTracking-v0":
+        assert terminated >= 2  # terminations happened, not only truncations
+    sync.close()
+    vec.close()
+
+
+def test_vector_drone_equals_single_env_seeded_seed_plus_i():
+    n = 3
+    vec = QuadTrackingResidualVectorEnv(n, **DELAY_KNOBS)
+    obs_v, _ = vec.reset(seed=100)
+    singles = [gym.make("QuadTrackingResidual-v0", **DELAY_KNOBS) for _ in range(n)]
+    obs_s = [env.reset(seed=100 + i)[0] for i, env in enumerate(singles)]
+    np.testing.assert_array_equal(obs_v, np.stack(obs_s))
+    assert vec.np_random_seeds == (100, 101, 102)
+    rng = np.random.default_rng(1)
+    live = np.ones(n, dtype=bool)
+    for _ in range(30):
+        a = 0.3 * rng.uniform(-1, 1, (n, 6))
+        ov, rv, tv, trv, iv = vec.step(a)
+        for i, env in enumerate(singles):
+            if not live[i]:
+                continue
+            o, r, t, tr, info = env.step(a[i])
+            np.testing.assert_array_equal(ov[i], o)
+            assert rv[i] == r and tv[i] == t and trv[i] == tr
+            assert iv["error_norm"][i] == info["error_norm"] and iv["time"][i] == info["time"]
+            np.testing.assert_array_equal(iv["expert_control"][i], info["expert_control"])
+            np.testing.assert_array_equal(vec.batch.x[i], env.unwrapped.state)
+            live[i] = not (t or tr)
+    assert live.any()
+
+
+def test_same_step_autoreset_and_final_obs():
+    n = 3
+    vec = QuadTrackingVectorEnv(n, max_episode_steps=5, autoreset_mode="SameStep")
+    single = gym.make("QuadTracking-v0", max_episode_steps=5)
+    vec.reset(seed=0)
+    single.reset(seed=0)
+    for k in range(5):
+        obs, r, te, tr, info = vec.step(np.zeros((n, 6)))
+        o1, *_, t1, i1 = single.step(np.zeros(6))
+    assert tr.all() and not te.any()
+    np.testing.assert_array_equal(info["final_obs"][0], o1)  # the last observation of the episode
+    np.testing.assert_array_equal(info["final_info"]["error"][0], i1["error"])
+    o_reset, _ = single.reset()
+    np.testing.assert_array_equal(obs[0], o_reset)  # already the next episode's first observation
+    assert np.all(vec.batch.step_count == 0)
+
+
+def test_disabled_autoreset_needs_reset_mask():
+    vec = QuadTrackingVectorEnv(2, max_episode_steps=2, autoreset_mode="Disabled")
+    vec.reset(seed=0)
+    vec.step(np.zeros((2, 6)))
+    _, _, _, tr, _ = vec.step(np.zeros((2, 6)))
+    assert tr.all()
+    with pytest.raises(RuntimeError, match="reset_mask"):
+        vec.step(np.zeros((2, 6)))
+    vec.reset(options={"reset_mask": np.array([True, True])})
+    vec.step(np.zeros((2, 6)))
+
+
+def test_vector_invalid_actions_raise():
+    vec = QuadTrackingResidualVectorEnv(2)
+    vec.reset(seed=0)
+    with pytest.raises(ValueError, match="shape"):
+        vec.step(np.zeros(6))
+    a = np.zeros((2, 6))
+    a[1, 3] = np.nan
+    with pytest.raises(ValueError, match="non-finite"):
+        vec.step(a)
+
+
+def test_make_vec_vector_entry_point_and_default_mode():
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        envs = gym.make_vec("QuadTrackingResidual-v0", num_envs=8, vectorization_mode="vector_entry_point")
+    assert isinstance(envs.unwrapped, QuadTrackingResidualVectorEnv)
+    assert envs.num_envs == 8 and envs.observation_space.shape == (8, 45) and envs.action_space.shape == (8, 6)
+    assert envs.unwrapped.params.horizon == 1000  # max_episode_steps of the registration
+    obs, _ = envs.reset(seed=0)
+    assert obs in envs.observation_space
+    obs, r, te, tr, info = envs.step(envs.action_space.sample())
+    assert obs.shape == (8, 45) and r.shape == (8,) and info["error"].shape == (8, 6)
+    envs.close()
+    default = gym.make_vec("QuadTracking-v0", num_envs=2)  # the vector entry point is the default
+    assert isinstance(default.unwrapped, QuadTrackingVectorEnv)
+
+
+def test_vector_render_rgb_array():
+    vec = QuadTrackingVectorEnv(2, render_mode="rgb_array")
+    vec.reset(seed=0)
+    for _ in range(5):
+        vec.step(np.zeros((2, 6)))
+    (frame,) = vec.render()
+    assert frame.dtype == np.uint8 and frame.shape[2] == 3
+    vec.close()
+
+
+# --------------------------------------------------------------------------------------
+# Stable-Baselines3 adapter
+# --------------------------------------------------------------------------------------
+def test_sb3_adapter_semantics():
+    pytest.importorskip("stable_baselines3")
+    from quad_env.envs.sb3 import make_sb3_vec_env
+
+    venv = make_sb3_vec_env("QuadTracking-v0", num_envs=3, max_episode_steps=4)
+    venv.seed(7)
+    obs = venv.reset()
+    single = gym.make("QuadTracking-v0", max_episode_steps=4)
+    o0, _ = single.reset(seed=7)
+    np.testing.assert_array_equal(obs[0], o0)
+    for k in range(4):
+        obs, rew, done, infos = venv.step(np.zeros((3, 6), dtype=np.float32))
+        o1, r1, *_ = single.step(np.zeros(6))
+        assert rew.dtype == np.float32 and rew[0] == np.float32(r1)
+    assert done.all()
+    assert all(i["TimeLimit.truncated"] for i in infos)
+    np.testing.assert_array_equal(infos[0]["terminal_observation"], o1)
+    assert infos[0]["episode"]["l"] == 4
+    assert infos[0]["diverged"] is False and "error_norm" not in infos[0]
+    assert venv.get_attr("render_mode") == [None] * 3 and venv.env_is_wrapped(gym.Wrapper) == [False] * 3
+    venv.close()
+    full = make_sb3_vec_env("QuadTrackingResidual-v0", num_envs=2, full_info=True)
+    full.reset()
+    _, _, _, infos = full.step(np.zeros((2, 6), dtype=np.float32))
+    assert isinstance(infos[1]["error_norm"], float) and infos[1]["expert_control"].shape == (6,)
+    assert infos[1]["TimeLimit.truncated"] is False
+
+
+def test_sb3_sac_learns_on_adapter_smoke():
+    pytest.importorskip("stable_baselines3")
+    from stable_baselines3 import SAC
+    from stable_baselines3.common.vec_env import VecMonitor
+
+    from quad_env.envs.sb3 import make_sb3_vec_env
+
+    venv = VecMonitor(make_sb3_vec_env("QuadTrackingResidual-v0", num_envs=4, monitor=False,
+                                       preset="residual-benchmark", max_episode_steps=50))
+    model = SAC("MlpPolicy", venv, learning_starts=50, batch_size=32, train_freq=1, gradient_steps=1,
+                policy_kwargs={"net_arch": [32, 32]}, seed=0, verbose=0)
+    model.learn(200)
+    assert model.num_timesteps >= 200
+    action, _ = model.predict(venv.reset(), deterministic=True)
+    assert action.shape == (4, 6) and np.all(np.abs(action) <= 1)
+    assert len(model.ep_info_buffer) > 0
+
+
+def test_env_benchmark_returns_the_documented_fields(monkeypatch):
+    from quad_env.envs import benchmark
+
+    assert benchmark._single_env_rate(50, 1) > 0 and benchmark._vector_rate(8, 3, 1) > 0  # they run
+    monkeypatch.setattr(benchmark, "_single_env_rate", lambda steps, repeats: 5.0e4)
+    monkeypatch.setattr(benchmark, "_vector_rate", lambda n, steps, repeats, **kw: 1.0e6 + n)
+    out = benchmark.run_env_benchmarks(quick=True)
+    assert out["env_steps_per_s"] == 5.0e4
+    assert [e["n"] for e in out["vector_env"]] == [64, 1024, 4096]
+    assert out["vector_env"][2]["drone_steps_per_s"] == 1.0e6 + 4096
+    assert out["residual_benchmark_drone_steps_per_s"] > 0
