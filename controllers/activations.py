@@ -47,7 +47,7 @@ def abs_pow(a, exponent):
         return a * a
     if exponent == 1.0:
         return a
-    value = fast_exp(exponent * fast_log(max(a, 1e-300)))
+    value = fast_exp(exponent * fast_log(a))  # fast_log(0) is finite (about -746); selected away below
     return value if a > 0.0 else 0.0
 
 
