@@ -68,14 +68,18 @@ jit = numba.njit(cache=True, fastmath=False, nogil=True, error_model="numpy")
 # --------------------------------------------------------------------------------------
 # Compiled per-drone kernels
 # --------------------------------------------------------------------------------------
-@jit
-def omega_bar_from_input(p, u):
-    """Omega_bar = w1 - w2 + w3 - w4 from u3..u6 through the inverse mixer (4)."""
+inline = numba.njit(cache=True, nogil=True, inline="always", error_model="numpy")
+
+
+@inline
+def _omega_bar(p, u3, u4, u5, u6):
+    """Omega_bar = w1 - w2 + w3 - w4 from u3..u6 through the inverse mixer (4); a negative
+    w_i^2 is clipped to 0. Shared by the per-drone and the block kernels."""
+    thrust = u3 * (1.0 / p[P_KL])
     inv_arm = 1.0 / (HALF_SQRT2 * p[P_ARM] * p[P_KL])
-    thrust = u[2] * (1.0 / p[P_KL])
-    roll = u[3] * inv_arm
-    pitch = u[4] * inv_arm
-    yaw = u[5] * (1.0 / p[P_ZETA])
+    roll = u4 * inv_arm
+    pitch = u5 * inv_arm
+    yaw = u6 * (1.0 / p[P_ZETA])
     w1 = 0.25 * (thrust + roll - pitch - yaw)
     w2 = 0.25 * (thrust + roll + pitch + yaw)
     w3 = 0.25 * (thrust - roll + pitch - yaw)
@@ -84,37 +88,53 @@ def omega_bar_from_input(p, u):
             + math.sqrt(max(w3, 0.0)) - math.sqrt(max(w4, 0.0)))
 
 
-@jit
-def drift_into(p, velocity, omega_bar, out):
-    """Q(Gamma_2) of (5) for one drone, written into ``out`` (6,)."""
+@inline
+def _drift(p, vx, vy, vz, dphi, dtheta, dpsi, omega_bar):
+    """The six rows of Q(Gamma_2) of (5). Shared by the per-drone and the block kernels."""
     m = p[P_MASS]
     jx = p[P_JX]
     jy = p[P_JY]
     jz = p[P_JZ]
     jr = p[P_JR]
-    dphi = velocity[3]
-    dtheta = velocity[4]
-    dpsi = velocity[5]
-    out[0] = -p[P_KDX] * velocity[0] / m
-    out[1] = -p[P_KDY] * velocity[1] / m
-    out[2] = -p[P_KDZ] * velocity[2] / m - p[P_GRAVITY]
-    out[3] = ((jy - jz) * dtheta * dpsi - jr * omega_bar * dtheta - p[P_KFX] * dphi) / jx
-    out[4] = ((jz - jx) * dphi * dpsi + jr * omega_bar * dphi) / p[P_PITCH_DIVISOR] \
-        - p[P_KFY] * dtheta / jy
-    out[5] = ((jx - jy) * dphi * dtheta - p[P_KFZ] * dpsi) / jz
+    return (-p[P_KDX] * vx / m,
+            -p[P_KDY] * vy / m,
+            -p[P_KDZ] * vz / m - p[P_GRAVITY],
+            ((jy - jz) * dtheta * dpsi - jr * omega_bar * dtheta - p[P_KFX] * dphi) / jx,
+            ((jz - jx) * dphi * dpsi + jr * omega_bar * dphi) / p[P_PITCH_DIVISOR] - p[P_KFY] * dtheta / jy,
+            ((jx - jy) * dphi * dtheta - p[P_KFZ] * dpsi) / jz)
 
 
 @jit
-def input_gain_into(p, phi, theta, out):
-    """Diagonal of G(Gamma_1) of (5) for one drone. Returns cos(phi) cos(theta)."""
+def omega_bar_from_input(p, u):
+    """Omega_bar = w1 - w2 + w3 - w4 from u3..u6 through the inverse mixer (4)."""
+    return _omega_bar(p, u[2], u[3], u[4], u[5])
+
+
+@jit
+def drift_into(p, velocity, omega_bar, out):
+    """Q(Gamma_2) of (5) for one drone, written into ``out`` (6,)."""
+    q = _drift(p, velocity[0], velocity[1], velocity[2], velocity[3], velocity[4], velocity[5], omega_bar)
+    for j in range(6):
+        out[j] = q[j]
+
+
+@jit
+def input_gain_from_tilt_into(p, tilt, out):
+    """Diagonal of G(Gamma_1) of (5) given tilt = cos(phi) cos(theta)."""
     m = p[P_MASS]
-    tilt = math.cos(phi) * math.cos(theta)
     out[0] = 1.0 / m
     out[1] = 1.0 / m
     out[2] = tilt / m
     out[3] = 1.0 / p[P_JX]
     out[4] = 1.0 / p[P_JY]
     out[5] = 1.0 / p[P_JZ]
+
+
+@jit
+def input_gain_into(p, phi, theta, out):
+    """Diagonal of G(Gamma_1) of (5) for one drone. Returns cos(phi) cos(theta)."""
+    tilt = math.cos(phi) * math.cos(theta)
+    input_gain_from_tilt_into(p, tilt, out)
     return tilt
 
 
@@ -179,41 +199,17 @@ def rk4_step_into(p, state, u, omega_bar, h, d_start, d_mid, d_end, work, out):
 @jit
 def omega_bar_block(p, U, out):
     """Omega_bar for each lane of U (6, B), written into out (B,)."""
-    inv_thrust = 1.0 / p[P_KL]
-    inv_arm = 1.0 / (HALF_SQRT2 * p[P_ARM] * p[P_KL])
-    inv_yaw = 1.0 / p[P_ZETA]
     for b in range(U.shape[1]):
-        thrust = U[2, b] * inv_thrust
-        roll = U[3, b] * inv_arm
-        pitch = U[4, b] * inv_arm
-        yaw = U[5, b] * inv_yaw
-        w1 = 0.25 * (thrust + roll - pitch - yaw)
-        w2 = 0.25 * (thrust + roll + pitch + yaw)
-        w3 = 0.25 * (thrust - roll + pitch - yaw)
-        w4 = 0.25 * (thrust - roll - pitch + yaw)
-        out[b] = (math.sqrt(max(w1, 0.0)) - math.sqrt(max(w2, 0.0))
-                  + math.sqrt(max(w3, 0.0)) - math.sqrt(max(w4, 0.0)))
+        out[b] = _omega_bar(p, U[2, b], U[3, b], U[4, b], U[5, b])
 
 
 @jit
 def drift_block(p, X, omega_bar, Q):
     """Q(Gamma_2) of (5) for each lane: X (>= 12, B) states, omega_bar (B,), Q (6, B) out."""
-    m = p[P_MASS]
-    jx = p[P_JX]
-    jy = p[P_JY]
-    jz = p[P_JZ]
-    jr = p[P_JR]
     for b in range(X.shape[1]):
-        dphi = X[9, b]
-        dtheta = X[10, b]
-        dpsi = X[11, b]
-        ob = omega_bar[b]
-        Q[0, b] = -p[P_KDX] * X[6, b] / m
-        Q[1, b] = -p[P_KDY] * X[7, b] / m
-        Q[2, b] = -p[P_KDZ] * X[8, b] / m - p[P_GRAVITY]
-        Q[3, b] = ((jy - jz) * dtheta * dpsi - jr * ob * dtheta - p[P_KFX] * dphi) / jx
-        Q[4, b] = ((jz - jx) * dphi * dpsi + jr * ob * dphi) / p[P_PITCH_DIVISOR] - p[P_KFY] * dtheta / jy
-        Q[5, b] = ((jx - jy) * dphi * dtheta - p[P_KFZ] * dpsi) / jz
+        q = _drift(p, X[6, b], X[7, b], X[8, b], X[9, b], X[10, b], X[11, b], omega_bar[b])
+        for j in range(6):
+            Q[j, b] = q[j]
 
 
 @jit

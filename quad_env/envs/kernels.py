@@ -78,8 +78,7 @@ from quad_env.envs.core import (
     REF_ACCEL_OBS_SCALE,
 )
 from quad_env.envs.noise import step_normals
-from quad_env.model import SINGULAR_TOLERANCE, omega_bar_from_input
-from quad_env.params import P_JX, P_JY, P_JZ, P_MASS
+from quad_env.model import SINGULAR_TOLERANCE, input_gain_from_tilt_into, omega_bar_from_input
 from quad_env.simulator import advance_plant
 
 jit = numba.njit(cache=True, nogil=True, error_model="numpy")
@@ -109,18 +108,6 @@ def _workspace(n_cs, n_sub):
 
 
 @jit
-def _gain_from_tilt(pn, t, g):
-    """Diagonal of the nominal G(Gamma_1) given cos(phi) cos(theta) = t (as input_gain_into)."""
-    m = pn[P_MASS]
-    g[0] = 1.0 / m
-    g[1] = 1.0 / m
-    g[2] = t / m
-    g[3] = 1.0 / pn[P_JX]
-    g[4] = 1.0 / pn[P_JY]
-    g[5] = 1.0 / pn[P_JZ]
-
-
-@jit
 def _measure(cfg, key, k, xi, mi, nz):
     """mi = xi + std * n(key, k) (counter-based normals), or mi = xi without noise."""
     if cfg[C_NOISE_ON] > 0.5:
@@ -142,7 +129,7 @@ def _expert(kind, cp, pn, mi, t, ref, csi, dt, ue, ae, q, g, ss):
             ue[j] = 0.0
             ae[j] = 0.0
         return status
-    _gain_from_tilt(pn, t, g)
+    input_gain_from_tilt_into(pn, t, g)
     for j in range(6):
         ae[j] = ue[j] * g[j]
     return 0
@@ -280,7 +267,7 @@ def _advance(i, cfg, pn, ref_tables, ref_idx, dist_table, x, meas, uexp, aexp, a
     bad = status[i] != 0
     # 1. commanded acceleration and u = G^-1(Gamma_1 measured) a_cmd with the nominal G
     t_meas = tilt[i]  # cos(phi) cos(theta) of the measurement, kept from the last measurement
-    _gain_from_tilt(pn, t_meas, g)
+    input_gain_from_tilt_into(pn, t_meas, g)
     if abs(t_meas) < SINGULAR_TOLERANCE:
         bad = True
         for j in range(6):
@@ -488,7 +475,7 @@ def _process(lo, hi, reset, mask, cfg, kind, cp, pn, cs0, ref_tables, ref_idx, d
                     ran[i - blo] = True
                     for j in range(n_cs):
                         cs[i, j] = CS[j, lane]
-                    _gain_from_tilt(pnl, tilt[i], g)
+                    input_gain_from_tilt_into(pnl, tilt[i], g)
                     for j in range(6):
                         uexp[i, j] = U[j, lane]
                         aexp[i, j] = U[j, lane] * g[j]
