@@ -40,7 +40,7 @@ from agents.evaluate import METRIC_KEYS, Episode, control_period, episode_metric
 from agents.stats import describe, wilson_interval
 from controllers.registry import controller_names
 
-CONTROLLERS = controller_names()
+CONTROLLERS = controller_names(None)  # all plants: the environment refuses a controller its plant cannot run
 DEFAULT_ENV = "QuadResidualBenchmark-v0"
 DEFAULT_CHUNK = 1024
 #: quantiles reported beside the mean, std and 95 % interval of each metric
@@ -66,7 +66,8 @@ def fly_zero_residual(env, seeds) -> tuple[list[Episode], int]:
     """One episode per seed with a zero action; returns (episodes, vector steps taken).
 
     The records are the same as :func:`agents.evaluate.run_episodes` gives (tested), written
-    into preallocated ``(n, steps, 6)`` arrays so that each episode's records are contiguous
+    into preallocated ``(n, steps, 6)`` arrays (control: ``(n, steps, 4)`` on the rotor
+    plant) so that each episode's records are contiguous
     and nothing is copied per step beyond the environment's own info arrays.
     """
     seeds = [int(s) for s in seeds]
@@ -78,7 +79,7 @@ def fly_zero_residual(env, seeds) -> tuple[list[Episode], int]:
     space = env.single_action_space
     action = np.zeros((n,) + tuple(space.shape), dtype=space.dtype)
     err = np.empty((n, horizon, 6))
-    ctl = np.empty((n, horizon, 6))
+    ctl = np.empty((n, horizon, getattr(getattr(env, "params", None), "control_size", 6)))  # 4 on the rotor plant
     reward = np.zeros(n)
     length = np.zeros(n, dtype=int)
     diverged = np.zeros(n, dtype=bool)

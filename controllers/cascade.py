@@ -197,6 +197,19 @@ class RotorController(CompiledController):
         super().__init__(vehicle.body)
 
 
+RESIDUAL_DOC = """Residual input of the rotor controllers (``QuadTrackingResidual-v0`` on the rotor plant).
+
+The state record of :class:`Cascade` and of :class:`controllers.geometric.Geometric` has two
+(6, n) lanes: ``residual`` (an input, zero unless an environment writes it) and ``virtual``
+(an output). The controller's *virtual accelerations* are the force it asks of the body
+over the nominal mass, ``(F_x, F_y, F_z) / m`` [m/s^2], and the torques over the nominal
+inertias, ``(tau_x / J_x, tau_y / J_y, tau_z / J_z)`` [rad/s^2]. ``virtual`` receives them as the
+laws computed them; then ``m residual[0:3]`` is added to the force *before* the thrust and the
+attitude command are derived from it, and ``J residual[3:6]`` to the torques *before* the
+allocation. So a residual on x, y, z moves the position loop's demand (thrust and tilt follow),
+one on phi, theta, psi the attitude loop's, and a zero residual changes nothing."""
+
+
 # --------------------------------------------------------------------------------------
 # The cascade
 # --------------------------------------------------------------------------------------
@@ -213,7 +226,8 @@ class CascadeParams(NamedTuple):
 
 
 class CascadeState(NamedTuple):
-    """Persistent state of n drones; ``ref``, ``u``, ``s`` and ``thrust`` are scratch lanes."""
+    """Persistent state of n drones; ``ref``, ``u``, ``s`` and ``thrust`` are scratch lanes;
+    ``residual`` is an input and ``virtual`` an output (:data:`RESIDUAL_DOC`)."""
 
     outer: NamedTuple          #: the outer law's state
     inner: NamedTuple          #: the inner law's state
@@ -224,6 +238,8 @@ class CascadeState(NamedTuple):
     u: np.ndarray              #: (6, n) a law's u1..u6
     s: np.ndarray              #: (6, n) the inner law's sliding variable
     thrust: np.ndarray         #: (n,) T of the step
+    residual: np.ndarray       #: (6, n) input: residual virtual accelerations (0 outside the environments)
+    virtual: np.ndarray        #: (6, n) output: the laws' virtual accelerations of the step, before the residual
 
 
 class Cascade(RotorController):
@@ -271,7 +287,7 @@ class Cascade(RotorController):
     def initial_state(self, n: int) -> CascadeState:
         return CascadeState(self.outer.initial_state(n), self.inner.initial_state(n), self.outer.initial_state(n),
                             self.inner.initial_state(n), filter_state(n), np.zeros((REF_ROWS, n)), np.zeros((6, n)),
-                            np.zeros((6, n)), np.zeros(n))
+                            np.zeros((6, n)), np.zeros(n), np.zeros((6, n)), np.zeros((6, n)))
 
     def describe(self) -> str:
         return f"cascade {self.inner.describe()} (outer {self.outer.describe()})"
@@ -300,11 +316,18 @@ def cascade_lanes(cp, pn, X, ref, st, dt, U, S, singular, terms, lo, hi):
         for b in range(*lane_range(lo, hi)):
             rr[r, b] = ref[r, b]
     # 2.-3. thrust, attitude command, the filter at t_k and t_k + dt with that command
+    m = pn.mass
     for b in range(*lane_range(lo, hi)):
         ez = body_z_axis(X[3, b], X[4, b], X[5, b])
         fx = st.u[0, b]
         fy = st.u[1, b]
         fz = ez[2] * st.u[2, b]
+        st.virtual[0, b] = fx / m
+        st.virtual[1, b] = fy / m
+        st.virtual[2, b] = fz / m
+        fx += m * st.residual[0, b]
+        fy += m * st.residual[1, b]
+        fz += m * st.residual[2, b]
         st.thrust[b] = fx * ez[0] + fy * ez[1] + fz * ez[2]
         phi_c, theta_c = attitude_from_force(fx, fy, max(fz, min_lift), ref[5, b])
         phi_c = min(tilt_max, max(-tilt_max, phi_c))
@@ -323,6 +346,12 @@ def cascade_lanes(cp, pn, X, ref, st, dt, U, S, singular, terms, lo, hi):
             fs.command[i, b] = c
     # 4. the inner loop: u4, u5, u6
     control_channels(cp.inner, pn, X, rr, st.inner, dt, st.u, st.s, singular, terms, lo, hi, 3, 6)
+    # the residual on the torques (RESIDUAL_DOC)
+    for j in range(3, 6):
+        inertia = pn.inertia_x if j == 3 else (pn.inertia_y if j == 4 else pn.inertia_z)
+        for b in range(*lane_range(lo, hi)):
+            st.virtual[j, b] = st.u[j, b] / inertia
+            st.u[j, b] += inertia * st.residual[j, b]
     # 5.-6. allocation, rotor commands, anti-windup
     for b in range(*lane_range(lo, hi)):
         for j in range(3, 6):

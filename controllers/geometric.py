@@ -38,6 +38,7 @@ import math
 from typing import NamedTuple
 
 import numba
+import numpy as np
 
 from controllers.cascade import (
     MIN_LIFT,
@@ -79,6 +80,8 @@ class GeometricParams(NamedTuple):
 
 class GeometricState(NamedTuple):
     attitude: NamedTuple  #: the command filter (:class:`controllers.cascade.FilterState`)
+    residual: np.ndarray  #: (6, n) input: residual virtual accelerations (:data:`controllers.cascade.RESIDUAL_DOC`)
+    virtual: np.ndarray   #: (6, n) output: the virtual accelerations of the step, before the residual
 
 
 class Geometric(RotorController):
@@ -115,7 +118,7 @@ class Geometric(RotorController):
                                self.speed_tau)
 
     def initial_state(self, n: int) -> GeometricState:
-        return GeometricState(filter_state(n))
+        return GeometricState(filter_state(n), np.zeros((6, n)), np.zeros((6, n)))
 
     def describe(self) -> str:
         return (f"geometric (Lee 2010; kx={self.kx:g}, kv={self.kv:g}, kR={self.kr:g}, kOmega={self.kw:g} "
@@ -187,6 +190,10 @@ def geometric_lanes(cp, pn, X, ref, st, dt, U, S, singular, terms, lo, hi):
         fx = m * (-cp.kx * ex0 - cp.kv * (X[6, b] - ref[6, b]) + ref[12, b] - q[0])
         fy = m * (-cp.kx * ex1 - cp.kv * (X[7, b] - ref[7, b]) + ref[13, b] - q[1])
         fz = m * (-cp.kx * ex2 - cp.kv * (X[8, b] - ref[8, b]) + ref[14, b] - q[2])
+        st.virtual[0, b], st.virtual[1, b], st.virtual[2, b] = fx / m, fy / m, fz / m
+        fx += m * st.residual[0, b]
+        fy += m * st.residual[1, b]
+        fz += m * st.residual[2, b]
         r = euler_matrix(phi, theta, psi)
         thrust = fx * r[2] + fy * r[5] + fz * r[8]
         phi_c, theta_c = attitude_from_force(fx, fy, max(fz, min_lift), ref[5, b])
@@ -228,8 +235,10 @@ def geometric_lanes(cp, pn, X, ref, st, dt, U, S, singular, terms, lo, hi):
         a2 = -cp.kr * er2 - cp.kw * eo2 - (om[0] * odb[1] - om[1] * odb[0]) + adb[2]
         ed = rates_drift(phi, theta, dphi, dtheta, dpsi)
         eta = euler_accelerations(phi, theta, a0 - ed[0], a1 - ed[1], a2 - ed[2])
-        w1, w2, w3, w4, sat = allocate_lane(cp.rotor, b, thrust, jx * (eta[0] - q[3]), jy * (eta[1] - q[4]),
-                                            jz * (eta[2] - q[5]))
+        st.virtual[3, b], st.virtual[4, b], st.virtual[5, b] = eta[0] - q[3], eta[1] - q[4], eta[2] - q[5]
+        w1, w2, w3, w4, sat = allocate_lane(cp.rotor, b, thrust, jx * (eta[0] - q[3] + st.residual[3, b]),
+                                            jy * (eta[1] - q[4] + st.residual[4, b]),
+                                            jz * (eta[2] - q[5] + st.residual[5, b]))
         speed_commands(cp.rotor, kappa, X, b, w1, w2, w3, w4, sat, U)
         S[0, b], S[1, b], S[2, b] = ex0, ex1, ex2
         S[3, b], S[4, b], S[5, b] = er0, er1, er2

@@ -84,13 +84,24 @@ class ControllerSpec:
         return self.rotor_factory(vehicle, **kwargs)
 
 
+CASCADE_KEYS = ("filter_frequency", "max_tilt", "speed_tau")
+
+
 def _cascade(law_class, outer_overrides=None):
     """rotor_factory of a six-channel law: the cascade of two copies of it, the outer one with
-    ``outer_overrides`` of its parameters (both built on the vehicle's body)."""
+    ``outer_overrides`` of its parameters (both built on the vehicle's body).
+
+    Keyword arguments go to both laws, except ``outer`` (a dict of the outer law's own
+    parameters, applied last) and :data:`CASCADE_KEYS` (the cascade's: command filter w_f,
+    tilt limit, rotor-speed feedback tau_c)."""
     def factory(vehicle, **kwargs):
+        own = {k: kwargs.pop(k) for k in CASCADE_KEYS if k in kwargs}
+        outer_kw = kwargs.pop("outer", None) or {}
+        if not isinstance(outer_kw, dict):
+            raise TypeError(f"outer must be a dict of the outer law's parameters, got {outer_kw!r}")
         inner = law_class(nominal=vehicle.body, **kwargs)
-        outer = law_class(nominal=vehicle.body, **{**kwargs, **(outer_overrides or {})})
-        return Cascade(outer, inner, vehicle)
+        outer = law_class(nominal=vehicle.body, **{**kwargs, **(outer_overrides or {}), **outer_kw})
+        return Cascade(outer, inner, vehicle, **own)
     return factory
 
 

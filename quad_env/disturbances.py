@@ -661,6 +661,7 @@ def sample_hybrid_disturbance(
     frequency_range_hz: tuple[float, float] = (0.5, 5.0),
     n_terms: int = 3,
     per_channel: bool = False,
+    channels: str | tuple = "all",
 ) -> SinusoidSumDisturbance:
     """Draw a random hybrid disturbance offset + Σ_k a_k sin(2π f_k t + φ_k).
 
@@ -682,6 +683,10 @@ def sample_hybrid_disturbance(
     per_channel : bool, default False
         False: one draw shared by the six channels (as in the paper); True: an
         independent draw per channel (offset (6,), terms (6, K)).
+    channels : "all", "xyz" or a tuple of channel names, default "all"
+        The channels the disturbance acts on (x, y, z, phi, theta, psi); the others are
+        zero. The draws do not depend on it (the same generator state gives the same values
+        on the chosen channels).
 
     Returns
     -------
@@ -705,4 +710,32 @@ def sample_hybrid_disturbance(
     amps = rng.uniform(lo_a, hi_a, size=shape)
     freqs = 2.0 * math.pi * rng.uniform(lo_f, hi_f, size=shape)
     phases = rng.uniform(0.0, 2.0 * math.pi, size=shape)
+    mask = _channel_mask(channels)
+    if not mask.all():
+        offset = np.where(mask, np.broadcast_to(offset, (N_CHANNELS,)), 0.0)
+        amps = np.where(mask[:, None], np.broadcast_to(amps, (N_CHANNELS, n_terms)), 0.0)
+        freqs = np.array(np.broadcast_to(freqs, (N_CHANNELS, n_terms)))
+        phases = np.array(np.broadcast_to(phases, (N_CHANNELS, n_terms)))
     return SinusoidSumDisturbance(offset, amps, freqs, phases)
+
+
+_CHANNEL_NAMES = ("x", "y", "z", "phi", "theta", "psi")
+
+
+def _channel_mask(channels) -> np.ndarray:
+    """(6,) bool mask of ``channels`` ("all", "xyz" or channel names)."""
+    if isinstance(channels, str):
+        key = channels.strip().lower()
+        if key == "all":
+            return np.ones(N_CHANNELS, dtype=bool)
+        if key == "xyz":
+            return np.array([True, True, True, False, False, False])
+        channels = (key,)
+    try:
+        names = [str(c).strip().lower() for c in channels]
+    except TypeError:
+        raise ValueError(f"channels must be 'all', 'xyz' or channel names, got {channels!r}") from None
+    bad = [c for c in names if c not in _CHANNEL_NAMES]
+    if bad or not names:
+        raise ValueError(f"channels must be 'all', 'xyz' or names among {', '.join(_CHANNEL_NAMES)}, got {channels!r}")
+    return np.array([c in names for c in _CHANNEL_NAMES])

@@ -65,11 +65,14 @@ def _zero_field_impl(arr, lo, hi):
                 for b in range(lo, hi):
                     arr[j, b] = 0
         return impl
+    if isinstance(arr, types.BaseTuple):  # a nested record (a cascade's laws)
+        return lambda arr, lo, hi: zero_lanes(arr, lo, hi)
     raise numba.core.errors.TypingError(f"record fields must be lane arrays (N,) or (rows, N), got {arr}")
 
 
 def zero_lanes(record, lo, hi):
-    """Set drones lo..hi of every field of ``record`` (lane arrays (N,) or (rows, N)) to zero."""
+    """Set drones lo..hi of every field of ``record`` (lane arrays (N,) or (rows, N), or nested
+    records of them) to zero."""
     for arr in record:
         _zero_field(arr, lo, hi)
 
@@ -100,6 +103,8 @@ def _copy_field_impl(dst, src, b):
             for j in range(dst.shape[0]):
                 dst[j, b] = src[j, b]
         return impl
+    if isinstance(dst, types.BaseTuple):
+        return lambda dst, src, b: copy_lane(dst, src, b)
     raise numba.core.errors.TypingError(f"record fields must be lane arrays (N,) or (rows, N), got {dst}")
 
 
@@ -137,6 +142,8 @@ def _copy_field_range_impl(dst, src, lo, hi):
                 for b in range(lo, hi):
                     dst[j, b] = src[j, b]
         return impl
+    if isinstance(dst, types.BaseTuple):
+        return lambda dst, src, lo, hi: copy_lanes(dst, src, lo, hi)
     raise numba.core.errors.TypingError(f"record fields must be lane arrays (N,) or (rows, N), got {dst}")
 
 

@@ -92,7 +92,7 @@ class RotorParams(NamedTuple):
     """The rotor plant as its kernels read it (built by :meth:`RotorVehicle.record`)."""
 
     body: PlantParams  #: the rigid body of (3) and the mixer constants of (4)
-    inv_tau: float     #: 1 / tau_m (0 when tau_m = 0: the speed is set to the command)
+    inv_tau: float     #: 1 / tau_m (0 when tau_m = 0: the speed is set to the command); or (N,) per drone
     instant: bool      #: tau_m = 0
     w_max: float       #: largest rotor speed [rad/s] (inf: no saturation)
 
@@ -316,7 +316,6 @@ def rotor_derivative(p, X, U, held, dsrc, q, stage, out, lo, hi):
         out[0, b] = e[0]
         out[1, b] = e[1]
         out[2, b] = e[2]
-    inv_tau = p.inv_tau
     for b in range(*lane_range(lo, hi)):
         w1, w2, w3, w4 = X[12, b], X[13, b], X[14, b], X[15, b]
         thrust, tau_x, tau_y, tau_z, omega_bar = mixer_lane(p, b, w1, w2, w3, w4)
@@ -332,6 +331,7 @@ def rotor_derivative(p, X, U, held, dsrc, q, stage, out, lo, hi):
                       + (-lane(body.friction_y, b) * dtheta + tau_y) * (1.0 / lane(body.inertia_y, b))
                       + disturbance_value(dsrc, q, stage, 4, b))
         out[11, b] = (n[5] + tau_z) * (1.0 / lane(body.inertia_z, b)) + disturbance_value(dsrc, q, stage, 5, b)
+        inv_tau = lane(p.inv_tau, b)
         out[12, b] = (held[0, b] - w1) * inv_tau
         out[13, b] = (held[1, b] - w2) * inv_tau
         out[14, b] = (held[2, b] - w3) * inv_tau

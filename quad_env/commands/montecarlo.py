@@ -25,7 +25,7 @@ def add_parser(subparsers):
     from controllers.registry import PAPER_COMPARISON, controller_names
 
     p.add_argument("--controllers", nargs="+", default=list(PAPER_COMPARISON), metavar="NAME",
-                   help=f"experts to fly ({', '.join(controller_names())}; default the paper's three)")
+                   help=f"experts to fly ({', '.join(controller_names(None))}; default the paper's three)")
     p.add_argument("--env", default=None, help="residual environment id (default QuadResidualBenchmark-v0)")
     p.add_argument("--env-kwargs", nargs="*", default=[], metavar="K=V", help="gym.make keyword arguments")
     p.add_argument("--episodes", type=int, required=True, help="episodes per controller")

@@ -26,9 +26,10 @@ def observation_space(params: EnvParams) -> spaces.Box:
     return spaces.Box(-high, high, dtype=np.float32)
 
 
-def action_space() -> spaces.Box:
-    """Box [-1, 1]^6 of the normalised action."""
-    return spaces.Box(-1.0, 1.0, shape=(6,), dtype=np.float32)
+def action_space(params: EnvParams | None = None) -> spaces.Box:
+    """Box [-1, 1]^n of the normalised action: n = 6, or 4 rotor commands (tracking on rotors)."""
+    n = 6 if params is None else params.action_size
+    return spaces.Box(-1.0, 1.0, shape=(n,), dtype=np.float32)
 
 
 def check_action(action, shape: tuple) -> np.ndarray:
@@ -60,7 +61,7 @@ class QuadEnvBase(gym.Env):
         self.params = make_env_params(self.residual, kwargs)
         self._batch = DroneBatch(self.params, 1, parallel=False)
         self.observation_space = observation_space(self.params)
-        self.action_space = action_space()
+        self.action_space = action_space(self.params)
         self.episode = None
         self._over = True
         self._action = np.zeros((1, 6))
@@ -70,7 +71,7 @@ class QuadEnvBase(gym.Env):
     # ----------------------------------------------------------------------------------
     @property
     def state(self) -> np.ndarray:
-        """The true plant state [Gamma_1; Gamma_2] (grouped), a copy."""
+        """The true plant state [Gamma_1; Gamma_2] (grouped; the rotor speeds after them on the rotor plant), a copy."""
         return self._batch.x[0].copy()
 
     @property
@@ -127,9 +128,9 @@ class QuadEnvBase(gym.Env):
     def step(self, action):
         if self._over:
             raise RuntimeError("the episode is over (terminated, truncated or never started): call reset()")
-        a = check_action(action, (6,))
+        a = check_action(action, (self.params.action_size,))
         b = self._batch
-        self._action[0] = a
+        self._action[0, :a.shape[0]] = a
         expert_u = b.uexp[0].copy() if self.residual else None
         b.step(self._action)
         terminated = bool(b.terminated[0])

@@ -37,11 +37,22 @@ class DroneBatch:
         self.n_terms = k
         sub = params.substeps
         base = params.plant.record()
+        body = PlantParams(*(np.full(n, value) for value in base))
+        if params.rotors:  # the rigid body per drone, tau_m per drone, w_max of the nominal motors
+            from quad_env.rotors import ROTOR_PLANT, RotorParams
+
+            tau = params.motor_tau[0]
+            plant = RotorParams(body, np.full(n, 0.0 if tau == 0.0 else 1.0 / tau), tau == 0.0,
+                                float(params.vehicle.w_max))
+            n_state, n_held = ROTOR_PLANT.state_size, ROTOR_PLANT.held_size
+        else:
+            plant, n_state, n_held = body, 12, 1
+        self.n_state = n_state
         self.lanes = kernels.DroneLanes(
-            x=np.zeros((12, n)), meas=np.zeros((12, n)), tilt=np.ones(n), expert_u=np.zeros((6, n)),
+            x=np.zeros((n_state, n)), meas=np.zeros((n_state, n)), tilt=np.ones(n), expert_u=np.zeros((6, n)),
             expert_acc=np.zeros((6, n)), acc_prev=np.zeros((6, n)), action_prev=np.zeros((6, n)),
             delay_buffer=np.zeros((params.action_delay + 1, 6, n)),
-            plant=PlantParams(*(np.full(n, value) for value in base)),
+            plant=plant,
             d_offset=np.zeros((6, n)), d_amplitude=np.zeros((6, k, n)), d_frequency=np.zeros((6, k, n)),
             d_phase=np.zeros((6, k, n)), d_onset=np.full(n, -np.inf), d_shared=np.zeros(n, dtype=np.bool_),
             d_rotation=np.zeros((4, 6, k, n)), noise_key=np.zeros(n, dtype=np.uint64),
@@ -53,7 +64,8 @@ class DroneBatch:
             diverged=np.zeros(n, dtype=np.bool_), error=np.zeros((6, n)), control=np.zeros((6, n)),
             residual=np.zeros((6, n)))
         self.scratch = kernels.EnvScratch(
-            command=np.zeros((6, n)), held=np.zeros((1, n)), work=rk4_work(12, n), last=np.zeros((12, n)),
+            command=np.zeros((6, n)), held=np.zeros((n_held, n)), work=rk4_work(n_state, n),
+            last=np.zeros((n_state, n)),
             disturbance=np.zeros((sub, 3, 6, n)), reference=np.zeros((REF_ROWS, n)), expert_u=np.zeros((6, n)),
             sliding=np.zeros((6, n)), singular=np.zeros(n, dtype=np.bool_), terms=model_terms(n),
             bad=np.zeros(n, dtype=np.bool_), stepped=np.zeros(n, dtype=np.bool_),
@@ -72,6 +84,7 @@ class DroneBatch:
         self._all = np.ones(n, dtype=np.bool_)
         self._none = np.zeros(n, dtype=np.bool_)
         self._no_action = np.zeros((n, 6))
+        self.control_size = params.control_size
         self.data = kernels.make_env_data(self.config, self.expert_record, self.nominal, self.lanes,
                                           self.expert_state, self.expert_saved, self.outputs, self.scratch)
         self.block = block_size(n) if self.parallel else max(1, n)
@@ -86,9 +99,13 @@ class DroneBatch:
         """Store drone i's drawn episode (before :meth:`run` resets it)."""
         lanes = self.lanes
         lanes.reference[i] = ep.reference_index
-        lanes.x[:, i] = ep.initial_state
-        for column, value in zip(lanes.plant, ep.plant.record()):
+        lanes.x[:12, i] = ep.initial_state
+        body = lanes.plant.body if self.params.rotors else lanes.plant
+        for column, value in zip(body, ep.plant.record()):
             column[i] = value
+        if self.params.rotors:  # every rotor at the episode plant's hover speed
+            lanes.plant.inv_tau[i] = 0.0 if ep.motor_tau == 0.0 else 1.0 / ep.motor_tau
+            lanes.x[12:, i] = np.sqrt(ep.plant.mass * ep.plant.gravity / (4.0 * ep.plant.lift_coefficient))
         self.plant_scales[i] = ep.plant_scales
         lanes.d_offset[:, i] = ep.dist_offset
         lanes.d_amplitude[:, :, i] = ep.dist_amplitudes
@@ -123,7 +140,7 @@ class DroneBatch:
     # -- drone-major views (copy what you hand out) ----------------------------------------
     @property
     def x(self) -> np.ndarray:
-        """(N, 12) true states (a view)."""
+        """(N, 12) true states, (N, 16) on the rotor plant (a view)."""
         return self.lanes.x.T
 
     @property
@@ -133,8 +150,8 @@ class DroneBatch:
 
     @property
     def uexp(self) -> np.ndarray:
-        """(N, 6) the expert's u at the current instant (a view)."""
-        return self.lanes.expert_u.T
+        """(N, 6) the expert's u at the current instant, (N, 4) rotor-speed commands on the rotor plant (a view)."""
+        return self.lanes.expert_u[:self.control_size].T
 
     @property
     def err(self) -> np.ndarray:
@@ -143,8 +160,9 @@ class DroneBatch:
 
     @property
     def ctrl(self) -> np.ndarray:
-        """(N, 6) the u applied to the plant in the last step (a view)."""
-        return self.outputs.control.T
+        """(N, 6) the u applied to the plant in the last step, (N, 4) rotor-speed commands on the
+        rotor plant (a view)."""
+        return self.outputs.control[:self.control_size].T
 
     @property
     def resacc(self) -> np.ndarray:

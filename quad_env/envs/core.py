@@ -33,7 +33,7 @@ DEFAULT_TRACKING_SCALE = 20.0
 DEFAULT_RESIDUAL_SCALE = 5.0
 DEFAULT_EXPERT_OBS_SCALE = 50.0   #: m/s^2 (rad/s^2) of the expert command per observation unit
 RANDOM_HYBRID = "random-hybrid"
-HYBRID_RANGE_KEYS = ("offset_range", "amplitude_range", "frequency_range_hz", "n_terms", "per_channel")
+HYBRID_RANGE_KEYS = ("offset_range", "amplitude_range", "frequency_range_hz", "n_terms", "per_channel", "channels")
 
 # --------------------------------------------------------------------------------------
 # Observation layout
@@ -48,6 +48,11 @@ OBS_PREV_ACTION = 33   # the previous action, in [-1, 1]
 OBS_EXPERT = 39        # residual env: (G u_expert - offset) / expert_obs_scale
 OBS_SIZE_TRACKING = 39
 OBS_SIZE_RESIDUAL = 45
+OBS_ROTOR_SPEEDS = 4   # rotors: 4 more entries after the above, w_i / w_hover - 1 (measured)
+DYNAMICS = ("paper", "rotors")
+DEFAULT_VEHICLE = "crazyflie"
+DEFAULT_MOTOR_TAU = 0.02
+DEFAULT_THRUST_TO_WEIGHT = 2.5
 REF_ACCEL_OBS_SCALE = 10.0
 
 OBS_NAMES = ([f"error_{c}" for c in ("x", "y", "z", "phi", "theta", "psi")]
@@ -58,6 +63,13 @@ OBS_NAMES = ([f"error_{c}" for c in ("x", "y", "z", "phi", "theta", "psi")]
              + [f"ref_accel_{c}" for c in ("x", "y", "z", "phi", "theta", "psi")]
              + [f"prev_action_{j}" for j in range(6)]
              + [f"expert_accel_{c}" for c in ("x", "y", "z", "phi", "theta", "psi")])
+ROTOR_OBS_NAMES = [f"rotor_speed_{i}" for i in range(1, 5)]
+
+
+def obs_names(residual: bool, dynamics: str = "paper") -> list:
+    """Names of the observation entries of an environment."""
+    names = OBS_NAMES[:OBS_SIZE_RESIDUAL if residual else OBS_SIZE_TRACKING]
+    return names + (ROTOR_OBS_NAMES if dynamics == "rotors" else [])
 
 KWARG_DOCS = {
     "preset": "name of a scenario in quad_env.envs.presets.PRESETS; explicit kwargs override it",
@@ -65,19 +77,23 @@ KWARG_DOCS = {
     "disturbance": "None/'none', a number, a paper name, an expression of t, a Disturbance, or "
                    "'random-hybrid' (drawn per episode)",
     "disturbance_ranges": "ranges of 'random-hybrid' (offset_range, amplitude_range, "
-                          "frequency_range_hz, n_terms, per_channel)",
+                          "frequency_range_hz, n_terms, per_channel, channels)",
     "onset": "switch-on time of the disturbance [s] (Heaviside), None = always on",
     "initial_state": "'paper' (the reference's printed state), 'random' (around the reference) or 12 numbers",
     "initial_state_order": "'interleaved' (as printed in the paper) or 'grouped' for 12 numbers",
     "initial_spread": "half-widths of 'random' (position m, attitude rad, velocity m/s, rate rad/s)",
+    "dynamics": "'paper' (model (5), six free inputs; default) or 'rotors' (four lagged, saturated rotors)",
+    "vehicle": "rotors: the vehicle preset of quad_env.rotors (crazyflie, paper); default crazyflie",
+    "motor_tau": "rotors: motor time constant tau_m [s], a number or a range (low, high) drawn per episode",
+    "thrust_to_weight": "rotors: thrust of the four rotors at full speed over the nominal weight",
     "expert": "residual env: a registered controller's name (controllers.registry) or a compiled Controller",
     "expert_kwargs": "residual env: keyword arguments of the expert",
     "tp": "T_p of ARPTNSMC (the expert's and the observed surface's)",
     "dt": "control period [s]",
     "substeps": "RK4 plant steps per control period",
     "duration": "episode length [s] (truncation)",
-    "action_scale": "tracking env: authority per channel (m/s^2 x3, rad/s^2 x3) of a = +-1",
-    "action_offset": "tracking env: commanded acceleration at a = 0 (default: hover)",
+    "action_scale": "tracking env: authority per channel (m/s^2 x3, rad/s^2 x3; rotors: rad/s x4) of a = +-1",
+    "action_offset": "tracking env: command at a = 0 (default: hover; rotors: the hover speed)",
     "residual_scale": "residual env: residual authority per channel (m/s^2 x3, rad/s^2 x3)",
     "mass_scale": "plant mass / nominal: a number or a range (low, high) drawn per episode",
     "inertia_scale": "plant inertias / nominal: number or range",
@@ -131,17 +147,20 @@ def _vector(name: str, value, n: int, *, positive: bool = False, nonneg: bool = 
     return tuple(float(v) for v in arr)
 
 
-def _scale_range(name: str, value) -> tuple[float, float]:
-    """A plant scale factor: a number (fixed) or (low, high) drawn uniformly per episode."""
+def _scale_range(name: str, value, *, zero_ok: bool = False) -> tuple[float, float]:
+    """A plant scale factor: a number (fixed) or (low, high) drawn uniformly per episode
+    (``zero_ok``: 0 is allowed, as for tau_m)."""
     if isinstance(value, (numbers.Real, np.floating, np.integer)) and not isinstance(value, bool):
-        v = _finite(name, value, positive=True)
+        v = _finite(name, value, positive=not zero_ok, nonneg=zero_ok)
         return (v, v)
     try:
         lo, hi = (float(x) for x in value)
     except (TypeError, ValueError):
         raise _err(f"{name} must be a number or a pair (low, high), got {value!r}") from None
-    if not (math.isfinite(lo) and math.isfinite(hi) and 0 < lo <= hi):
-        raise _err(f"{name} must satisfy 0 < low <= high, got {value!r}")
+    if not (math.isfinite(lo) and math.isfinite(hi) and (0 <= lo if zero_ok else 0 < lo) and lo <= hi):
+        raise _err(f"{name} must satisfy {'0 <=' if zero_ok else '0 <'} low <= high, got {value!r}")
+    if zero_ok and lo == 0.0 and hi > 0.0:
+        raise _err(f"{name}: a range must not include 0 (the rotors would switch between lagged and instant)")
     return (lo, hi)
 
 
@@ -216,6 +235,9 @@ class EnvParams:
     expert_obs_scale: tuple
     max_episode_steps: int | None = None
     preset: str | None = None
+    dynamics: str = "paper"       #: "paper" (model (5)) or "rotors"
+    vehicle: Any = None           #: rotors: the nominal RotorVehicle (the expert's model; its w_max is the plant's)
+    motor_tau: tuple = (0.0, 0.0)  #: rotors: tau_m range of the plant
     kwargs: dict = field(default_factory=dict, compare=False, hash=False)
 
     @property
@@ -231,8 +253,23 @@ class EnvParams:
         return min(self.n_steps, int(self.max_episode_steps))
 
     @property
+    def rotors(self) -> bool:
+        return self.dynamics == "rotors"
+
+    @property
     def obs_size(self) -> int:
-        return OBS_SIZE_RESIDUAL if self.residual else OBS_SIZE_TRACKING
+        base = OBS_SIZE_RESIDUAL if self.residual else OBS_SIZE_TRACKING
+        return base + (OBS_ROTOR_SPEEDS if self.rotors else 0)
+
+    @property
+    def action_size(self) -> int:
+        """6 (virtual accelerations; the residual everywhere), 4 (rotor commands: tracking on rotors)."""
+        return 4 if self.rotors and not self.residual else 6
+
+    @property
+    def control_size(self) -> int:
+        """Entries of ``info["control"]``: u1..u6 (model (5)) or the four rotor-speed commands."""
+        return 4 if self.rotors else 6
 
     @property
     def weights(self) -> dict:
@@ -263,13 +300,16 @@ def _references(spec) -> tuple:
     return tuple(make_reference(r) for r in items)
 
 
-def _expert(spec, kwargs, tp, nominal):
+def _expert(spec, kwargs, tp, nominal, vehicle=None):
     from controllers import make_controller
     from controllers.base import Controller
 
+    dynamics = "paper" if vehicle is None else "rotors"
     if isinstance(spec, Controller):
         if kwargs:
             raise _err("expert_kwargs cannot be combined with a Controller instance")
+        if getattr(spec, "dynamics", "paper") != dynamics:
+            raise _err(f"the expert {spec.describe()} is not a controller of dynamics {dynamics!r}")
         if not spec.compiled:
             from controllers.registry import controller_names
 
@@ -287,9 +327,10 @@ def _expert(spec, kwargs, tp, nominal):
             kw["tp"] = tp
     elif tp is not None:
         raise _err(f"tp applies to the ARPTNSMC experts only, not to {spec!r}")
-    kw.setdefault("nominal", nominal)
+    if vehicle is None:
+        kw.setdefault("nominal", nominal)
     try:
-        return make_controller(key, **kw)
+        return make_controller(key, dynamics=dynamics, vehicle=vehicle, **kw)
     except TypeError as exc:
         raise _err(f"bad expert_kwargs for {spec!r}: {exc}") from None
 
@@ -300,8 +341,9 @@ def _surface(expert, tp) -> tuple:
     t_p, alpha, beta, mu, eps1 = 2.0, 2.0, 0.2, 16.0 / math.pi, 0.01
     if tp is not None:
         t_p = _finite("tp", tp, positive=True)
-    if expert is not None and getattr(expert, "name", "") == "arptnsmc":
-        t_p, alpha, beta, mu, eps1 = expert.tp, expert.alpha, expert.beta, expert.mu, expert.eps1
+    law = getattr(expert, "inner", expert)  # a cascade: its attitude law
+    if law is not None and getattr(law, "name", "") == "arptnsmc":
+        t_p, alpha, beta, mu, eps1 = law.tp, law.alpha, law.beta, law.mu, law.eps1
     return (float(t_p), float(alpha), float(beta), float(mu), float(eps1))
 
 
@@ -342,7 +384,7 @@ def make_env_params(residual: bool, kwargs: dict | None = None, *, max_episode_s
     defaults that the other keyword arguments override. Raises ``ValueError`` with a one-line
     message for anything invalid, including an unknown keyword.
     """
-    from quad_env.envs.presets import PRESETS
+    from quad_env.envs.presets import PRESETS, RESIDUAL_ONLY
 
     given = dict(kwargs or {})
     preset = given.pop("preset", None)
@@ -350,9 +392,12 @@ def make_env_params(residual: bool, kwargs: dict | None = None, *, max_episode_s
     if preset is not None:
         if preset not in PRESETS:
             raise _err(f"unknown preset {preset!r}; valid presets: {', '.join(PRESETS)}")
-        merged.update(PRESETS[preset])
+        # QuadTracking-v0 with a residual preset flies the same scenario without the expert
+        merged.update({k: v for k, v in PRESETS[preset].items() if residual or k not in RESIDUAL_ONLY})
         if "disturbance" in given and "disturbance_ranges" not in given:
             merged.pop("disturbance_ranges", None)  # the preset's ranges belong to its random family
+        if "expert" in given and "expert_kwargs" not in given and given["expert"] != PRESETS[preset].get("expert"):
+            merged.pop("expert_kwargs", None)  # the preset's expert parameters belong to its expert
     merged.update(given)
     only_tracking = {"action_scale", "action_offset"}
     only_residual = {"expert", "expert_kwargs", "residual_scale", "expert_obs_scale"}
@@ -372,7 +417,34 @@ def make_env_params(residual: bool, kwargs: dict | None = None, *, max_episode_s
     duration = _finite("duration", g("duration", 10.0), positive=True)
     if duration < dt:
         raise _err(f"duration {duration} is shorter than one control period dt = {dt}")
-    nominal = g("nominal", PAPER_PARAMS)
+    dynamics = g("dynamics", "paper")
+    if dynamics not in DYNAMICS:
+        raise _err(f"dynamics must be one of {', '.join(DYNAMICS)}, got {dynamics!r}")
+    rotors = dynamics == "rotors"
+    for k in ("vehicle", "motor_tau", "thrust_to_weight"):
+        if k in merged and not rotors:
+            raise _err(f"keyword {k!r} applies to dynamics='rotors' only")
+    vehicle = None
+    motor_tau = (0.0, 0.0)
+    if rotors:
+        from quad_env.rotors import BODIES, make_vehicle
+
+        vname = g("vehicle", DEFAULT_VEHICLE)
+        if not isinstance(vname, str) or vname.strip().lower() not in BODIES:
+            raise _err(f"vehicle must be one of {', '.join(BODIES)}, got {vname!r}")
+        motor_tau = _scale_range("motor_tau", g("motor_tau", DEFAULT_MOTOR_TAU), zero_ok=True)
+        nominal = g("nominal", BODIES[vname.strip().lower()])
+        if not isinstance(nominal, QuadrotorParams):
+            raise _err("nominal must be a QuadrotorParams")
+        try:
+            # the expert's model of the motors: the fastest tau_m of the range (its rotor-speed
+            # feedback is then never too strong for the plant's; see docs/ENVIRONMENTS.md)
+            vehicle = make_vehicle(vname, motor_tau[0], _finite("thrust_to_weight", g(
+                "thrust_to_weight", DEFAULT_THRUST_TO_WEIGHT)), body=nominal)
+        except ValueError as exc:
+            raise _err(str(exc)) from None
+    else:
+        nominal = g("nominal", PAPER_PARAMS)
     if not isinstance(nominal, QuadrotorParams):
         raise _err("nominal must be a QuadrotorParams")
     plant = g("plant", nominal)
@@ -382,18 +454,24 @@ def make_env_params(residual: bool, kwargs: dict | None = None, *, max_episode_s
     if tp is not None:
         tp = _finite("tp", tp, positive=True)
     if residual:
-        expert = _expert(g("expert", "arptnsmc"), g("expert_kwargs", None), tp, nominal)
+        expert = _expert(g("expert", "arptnsmc"), g("expert_kwargs", None), tp, nominal, vehicle)
         scale = _vector("residual_scale", g("residual_scale", DEFAULT_RESIDUAL_SCALE), 6, nonneg=True)
         offset = (0.0,) * 6
         # The expert's command is observed gravity removed and / 50: at the paper's initial
         # states its entries reach ~375 m/s^2 (7.5 after scaling), in flight tens of m/s^2.
-        expert_obs_offset = (0.0, 0.0, expert.nominal.gravity, 0.0, 0.0, 0.0)
+        expert_obs_offset = (0.0, 0.0, nominal.gravity, 0.0, 0.0, 0.0)
         expert_obs_scale = _vector("expert_obs_scale", g("expert_obs_scale", DEFAULT_EXPERT_OBS_SCALE), 6,
                                    positive=True)
     else:
         expert = None
-        scale = _vector("action_scale", g("action_scale", DEFAULT_TRACKING_SCALE), 6, positive=True)
-        offset = _vector("action_offset", g("action_offset", (0.0, 0.0, nominal.gravity, 0.0, 0.0, 0.0)), 6)
+        if rotors:  # a = 0: hover speed; a = 1: w_max; a = -1: 2 w_hover - w_max
+            hover, top = vehicle.hover_speed, vehicle.w_max
+            span = top - hover if math.isfinite(top) else hover
+            scale = _vector("action_scale", g("action_scale", span), 4, positive=True)
+            offset = _vector("action_offset", g("action_offset", hover), 4)
+        else:
+            scale = _vector("action_scale", g("action_scale", DEFAULT_TRACKING_SCALE), 6, positive=True)
+            offset = _vector("action_offset", g("action_offset", (0.0, 0.0, nominal.gravity, 0.0, 0.0, 0.0)), 6)
         expert_obs_offset = (0.0,) * 6
         expert_obs_scale = (1.0,) * 6
     dist, random_dist, ranges = _disturbance(g("disturbance", None), g("onset", None), g("disturbance_ranges", None))
@@ -434,7 +512,7 @@ def make_env_params(residual: bool, kwargs: dict | None = None, *, max_episode_s
         inertia_scale=_scale_range("inertia_scale", g("inertia_scale", 1.0)),
         drag_scale=_scale_range("drag_scale", g("drag_scale", 1.0)),
         plant=plant,
-        nominal=expert.nominal if expert is not None else nominal,
+        nominal=expert.nominal if expert is not None and not rotors else nominal,
         sensor_noise=_sensor_noise(g("sensor_noise", None)),
         action_delay=int(delay),
         reward_weights=tuple(weights[k] for k in REWARD_TERMS),
@@ -446,6 +524,9 @@ def make_env_params(residual: bool, kwargs: dict | None = None, *, max_episode_s
         expert_obs_scale=expert_obs_scale,
         max_episode_steps=max_episode_steps,
         preset=preset,
+        dynamics=dynamics,
+        vehicle=vehicle,
+        motor_tau=motor_tau,
         kwargs=merged,
     )
 
@@ -493,6 +574,9 @@ class EnvConfig(NamedTuple):
     expert_obs_offset: np.ndarray  #: (6,) subtracted from the expert's commanded acceleration
     expert_obs_scale: np.ndarray  #: (6,) then divided by this in the observation
     ref_accel_scale: float      #: the reference acceleration is divided by this
+    rotors: bool                #: the rotor plant (16 states; rotor commands)
+    tracked: np.ndarray         #: (6,) 1 for the channels whose error counts (rotors: not phi, theta)
+    rotor_hover: float          #: rotors: the nominal hover speed (observation scale) [rad/s]
     ref_tables: np.ndarray      #: (R, horizon + 1, 18) [Gamma_d, Gamma_d', Gamma_d''] at t = k dt
     dist_table: np.ndarray      #: (horizon, substeps, 3, 6) shared disturbance (or a (1, ...) dummy)
 
@@ -505,11 +589,19 @@ def build_config(params: EnvParams) -> EnvConfig:
     horizon = params.horizon
     times = np.arange(horizon + 1) * params.dt
     ref_tables = np.ascontiguousarray(np.stack([sample_reference_table(r, times) for r in params.references]))
+    tracked = np.ones(6)
+    if params.rotors:
+        # phi_d, theta_d are not tracked on the rotor plant (they follow from the position loop):
+        # their rows are zeroed, so the observation's phi, theta "errors" are the attitude itself,
+        # and the error's phi, theta entries (info, reward, metrics) are 0.
+        for row in (3, 4, 9, 10, 15, 16):
+            ref_tables[:, :, row] = 0.0
+        tracked[3:5] = 0.0
     if params.random_disturbance:
         dist_tab = np.zeros((1, params.substeps, 3, 6))
     else:
         dist_tab = disturbance_table(params.disturbance, horizon, params.dt, params.substeps)
-    reuse = params.expert is not None and params.expert.name == "arptnsmc"
+    reuse = params.expert is not None and params.expert.name == "arptnsmc" and not params.rotors
     arr = lambda v: np.ascontiguousarray(v, dtype=np.float64)  # noqa: E731
     return EnvConfig(
         dt=float(params.dt), h=float(params.dt / params.substeps), n_sub=int(params.substeps),
@@ -523,7 +615,9 @@ def build_config(params: EnvParams) -> EnvConfig:
         action_scale=arr(params.action_scale), action_offset=arr(params.action_offset),
         noise_std=arr(params.sensor_noise), smoothness_scale=arr(params.smoothness_scale),
         expert_obs_offset=arr(params.expert_obs_offset), expert_obs_scale=arr(params.expert_obs_scale),
-        ref_accel_scale=float(REF_ACCEL_OBS_SCALE), ref_tables=ref_tables, dist_table=np.ascontiguousarray(dist_tab))
+        ref_accel_scale=float(REF_ACCEL_OBS_SCALE), rotors=bool(params.rotors), tracked=tracked,
+        rotor_hover=float(params.vehicle.hover_speed) if params.rotors else 1.0, ref_tables=ref_tables,
+        dist_table=np.ascontiguousarray(dist_tab))
 
 
 def paper_initial_states(params: EnvParams) -> np.ndarray:
@@ -544,4 +638,5 @@ def describe_params(params: EnvParams) -> dict:
     d["nominal"] = dataclasses.asdict(params.nominal)
     d["reward_weights"] = params.weights
     d["safe_box"] = dict(zip(("position", "attitude", "speed", "rate"), params.safe_box))
+    d["vehicle"] = params.vehicle.describe() if params.vehicle is not None else None
     return d

@@ -9,7 +9,8 @@ Draw order (fixed; a draw is skipped when its option is off):
 
 1. the reference index, ``rng.integers(R)`` (only when R > 1 references are configured);
 2. the plant's mass, inertia and drag scale factors, ``rng.uniform(low, high)`` each
-   (only the factors given as ranges with low < high), in that order;
+   (only the factors given as ranges with low < high), in that order; then, on the rotor
+   plant, the motor time constant tau_m (only when ``motor_tau`` is a range);
 3. the disturbance (``random-hybrid`` only): :func:`quad_env.disturbances.sample_hybrid_disturbance`
    with the configured ranges (offset(s), amplitudes, frequencies, phases);
 4. the initial state offsets, ``rng.uniform(-1, 1, 12) * spread`` (``initial_state="random"`` only);
@@ -42,6 +43,7 @@ class Episode:
     dist_onset: float
     noise_key: int
     dist_shared: bool = True        # the six channels of the sum of sinusoids are equal
+    motor_tau: float = 0.0          # rotors: the episode's tau_m [s]
 
 
 def draw_episode(params: EnvParams, paper_x0: np.ndarray, ref_start: np.ndarray, n_terms: int,
@@ -60,6 +62,8 @@ def draw_episode(params: EnvParams, paper_x0: np.ndarray, ref_start: np.ndarray,
     for lo, hi in (params.mass_scale, params.inertia_scale, params.drag_scale):
         scales.append(float(rng.uniform(lo, hi)) if hi > lo else lo)
     plant = params.plant.scaled(*scales)
+    lo, hi = params.motor_tau
+    tau = float(rng.uniform(lo, hi)) if params.rotors and hi > lo else lo
     amp, freq, ph = (np.zeros((6, n_terms)) for _ in range(3))
     if params.random_disturbance:
         d = sample_hybrid_disturbance(rng, **dict(params.disturbance_ranges))
@@ -81,4 +85,4 @@ def draw_episode(params: EnvParams, paper_x0: np.ndarray, ref_start: np.ndarray,
     key = draw_noise_key(rng)
     return Episode(reference_index=idx, initial_state=x0, plant_scales=tuple(scales), plant=plant,
                    dist_offset=np.asarray(off, dtype=np.float64), dist_amplitudes=amp, dist_frequencies=freq,
-                   dist_phases=ph, dist_onset=float(onset), noise_key=key, dist_shared=shared)
+                   dist_phases=ph, dist_onset=float(onset), noise_key=key, dist_shared=shared, motor_tau=tau)

@@ -198,6 +198,10 @@ def _measure(cfg, lanes, select, lo, hi):
                         counter_uniform(lanes.noise_key[b], counter))
                 else:
                     lanes.meas[j, b] = lanes.x[j, b]
+    for j in range(12, lanes.x.shape[0]):  # the rotor plant's speeds: measured without noise
+        for b in range(*lane_range(lo, hi)):
+            if select[b]:
+                lanes.meas[j, b] = lanes.x[j, b]
     for b in range(*lane_range(lo, hi)):
         if select[b]:
             lanes.tilt[b] = math.cos(lanes.meas[3, b]) * math.cos(lanes.meas[4, b])
@@ -318,7 +322,53 @@ def _commands(cfg, pn, lanes, action, out, scr, reset, active, lo, hi):
             lanes.acc_prev[j, b] = acmd
             lanes.action_prev[j, b] = a
             scr.command[j, b] = u
-    # action delay: a ring buffer of D + 1 commands; the first command is held until k = D
+
+
+@jit
+def _rotor_commands(cfg, lanes, action, out, scr, reset, active, lo, hi):
+    """Phase 1 on the rotor plant: the tracking env's rotor commands ``offset + scale a``
+    (the plant clips them to [0, w_max]), or the residual env's residual virtual accelerations
+    ``residual_scale a`` (into ``out.residual``; :func:`rotor_expert_command` then runs the
+    expert with them). The smoothness term counts the change of the normalised rotor command
+    (tracking) or of the total virtual acceleration, expert plus residual (residual env)."""
+    for b in range(*lane_range(lo, hi)):
+        if _stepped(reset, active, b):
+            scr.bad[b] = lanes.status[b] != 0
+            scr.effort[b] = 0.0
+            scr.smooth[b] = 0.0
+    for j in range(cfg.action_scale.shape[0]):
+        scale = cfg.action_scale[j]
+        offset = cfg.action_offset[j] if not cfg.residual else 0.0
+        smoothness = cfg.smoothness_scale[j]
+        for b in range(*lane_range(lo, hi)):
+            if not _stepped(reset, active, b):
+                continue
+            a = min(max(action[b, j], -1.0), 1.0)
+            res = scale * a
+            if cfg.residual:
+                acmd = lanes.expert_acc[j, b] + res
+                out.residual[j, b] = res
+            else:
+                acmd = a
+                out.residual[j, b] = 0.0
+                scr.command[j, b] = offset + res
+            if lanes.step[b] > 0:
+                dsm = _clip((acmd - lanes.acc_prev[j, b]) / smoothness, SMOOTH_CLIP)
+                scr.smooth[b] += dsm * dsm
+            scr.effort[b] += a * a
+            lanes.acc_prev[j, b] = acmd
+            lanes.action_prev[j, b] = a
+    if not cfg.residual:
+        for j in range(cfg.action_scale.shape[0], 6):
+            for b in range(*lane_range(lo, hi)):
+                if _stepped(reset, active, b):
+                    scr.command[j, b] = 0.0
+
+
+@jit
+def _delay_and_apply(cfg, lanes, out, scr, reset, active, lo, hi):
+    """The action-delay ring buffer of D + 1 commands (the first command is held until k = D),
+    then ``out.control``: the command applied to the plant."""
     delay = cfg.delay
     if delay > 0:
         for j in range(6):
@@ -344,12 +394,12 @@ def _after_plant(cfg, lanes, out, scr, reset, active, lo, hi):
         if not _stepped(reset, active, b):
             continue
         diverged = False
-        for j in range(12):
+        for j in range(lanes.x.shape[0]):
             if not (abs(lanes.x[j, b]) <= cfg.divergence_limit):  # also catches NaN
                 diverged = True
         if diverged:
             scr.bad[b] = True
-            for j in range(12):
+            for j in range(lanes.x.shape[0]):
                 lanes.x[j, b] = scr.last[j, b]
         lanes.step[b] += 1
         scr.e_pos[b] = 0.0
@@ -358,6 +408,7 @@ def _after_plant(cfg, lanes, out, scr, reset, active, lo, hi):
     for j in range(6):
         lim = cfg.position_limit if j < 3 else cfg.attitude_limit
         vlim = cfg.speed_limit if j < 3 else cfg.rate_limit
+        tracked = cfg.tracked[j]  # 0 for phi, theta on the rotor plant (their reference rows are 0)
         for b in range(*lane_range(lo, hi)):
             if not _stepped(reset, active, b):
                 continue
@@ -365,9 +416,11 @@ def _after_plant(cfg, lanes, out, scr, reset, active, lo, hi):
             k1 = lanes.step[b]
             e = lanes.x[j, b] - cfg.ref_tables[r, k1, j]
             de = lanes.x[6 + j, b] - cfg.ref_tables[r, k1, 6 + j]
-            out.error[j, b] = e
             if not (abs(e) <= lim) or not (abs(lanes.x[6 + j, b]) <= vlim):
                 scr.bad[b] = True
+            e *= tracked
+            de *= tracked
+            out.error[j, b] = e
             ec = _clip(e, lim)
             dc = _clip(de, 2.0 * vlim)
             if j < 3:
@@ -376,11 +429,12 @@ def _after_plant(cfg, lanes, out, scr, reset, active, lo, hi):
                 scr.e_att[b] += ec * ec
             scr.e_vel[b] += dc * dc
     w = cfg.reward
+    n_act = float(cfg.action_scale.shape[0])
     for b in range(*lane_range(lo, hi)):
         if _stepped(reset, active, b):
             out.reward[b] = (w.alive - w.position * math.sqrt(scr.e_pos[b]) - w.attitude * math.sqrt(scr.e_att[b])
-                             - w.velocity * math.sqrt(scr.e_vel[b]) - w.effort * scr.effort[b] / 6.0
-                             - w.smoothness * scr.smooth[b] / 6.0)
+                             - w.velocity * math.sqrt(scr.e_vel[b]) - w.effort * scr.effort[b] / n_act
+                             - w.smoothness * scr.smooth[b] / n_act)
 
 
 @jit
@@ -415,6 +469,13 @@ def _observe(cfg, lanes, out, scr, reset, active, lo, hi):
         for b in range(*lane_range(lo, hi)):
             if reset[b] or active[b]:
                 obs[b, OBS_ATTITUDE + j] = _clip(lanes.meas[3 + j, b], clip)
+    if cfg.rotors:  # the measured rotor speeds, w_i / w_hover - 1, after the other entries
+        first = obs.shape[1] - 4
+        inv_hover = 1.0 / cfg.rotor_hover
+        for j in range(4):
+            for b in range(*lane_range(lo, hi)):
+                if reset[b] or active[b]:
+                    obs[b, first + j] = _clip(lanes.meas[12 + j, b] * inv_hover - 1.0, clip)
     for b in range(*lane_range(lo, hi)):
         if not (reset[b] or active[b]):
             continue
@@ -438,15 +499,8 @@ def _expert_lanes(cp, pn, cfg, lanes, est, est_saved, reset, active, scr, lo, hi
     they are, drones that went bad earlier in the step (their command and acceleration are
     kept) and drones where G is singular at the measurement (their command is zeroed).
     """
-    last = cfg.ref_tables.shape[1] - 1
+    _fill_reference(cfg, lanes, scr, lo, hi)
     for b in range(lo, hi):
-        r = lanes.reference[b]
-        k = lanes.step[b]
-        for j in range(18):
-            scr.reference[j, b] = cfg.ref_tables[r, k, j]
-        k_next = min(k + 1, last)  # (at the truncation step the command is never applied)
-        for j in range(12):
-            scr.reference[REF_NEXT + j, b] = cfg.ref_tables[r, k_next, j]
         if reset[b]:
             zero_lanes(est, b, b + 1)
         copy_lane(est_saved, est, b)
@@ -470,18 +524,116 @@ def _expert_lanes(cp, pn, cfg, lanes, est, est_saved, reset, active, scr, lo, hi
             lanes.expert_acc[j, b] = scr.expert_u[j, b] * g[j]
 
 
-def expert_phase(cp, pn, cfg, lanes, est, est_saved, reset, active, scr, lo, hi):
-    """Phase 3: the expert (nothing for the tracking environment's :class:`NoExpert`)."""
+@jit
+def _fill_reference(cfg, lanes, scr, lo, hi):
+    """scr.reference of every drone: its reference at the current step k and the next-sample rows at k + 1."""
+    last = cfg.ref_tables.shape[1] - 1
+    for b in range(lo, hi):
+        r = lanes.reference[b]
+        k = lanes.step[b]
+        for j in range(18):
+            scr.reference[j, b] = cfg.ref_tables[r, k, j]
+        k_next = min(k + 1, last)  # (at the truncation step the command is never applied)
+        for j in range(12):
+            scr.reference[REF_NEXT + j, b] = cfg.ref_tables[r, k_next, j]
+
+
+@jit
+def _rotor_expert_observe(cp, pn, cfg, lanes, est, est_saved, reset, active, scr, lo, hi):
+    """Phase 3 on the rotor plant: the expert's virtual accelerations at the new measurement
+    without a residual (``est.virtual``, :data:`controllers.cascade.RESIDUAL_DOC`), for the
+    observation. A dry run: the expert's state is put back afterwards, and phase 1 of the
+    next step runs it for real, with the residual."""
+    _fill_reference(cfg, lanes, scr, lo, hi)
+    for b in range(lo, hi):
+        if reset[b]:
+            zero_lanes(est, b, b + 1)
+        copy_lane(est_saved, est, b)
+        for j in range(6):
+            est.residual[j, b] = 0.0
+    control_lanes(cp, pn, lanes.meas, scr.reference, est, cfg.dt, scr.expert_u, scr.sliding, scr.singular,
+                  scr.terms, lo, hi)
+    for b in range(lo, hi):
+        if (reset[b] or active[b]) and not scr.bad[b]:
+            if scr.singular[b]:
+                scr.bad[b] = True
+            else:
+                scr.expert_ran[b] = True
+                for j in range(6):
+                    lanes.expert_acc[j, b] = est.virtual[j, b]
+                    lanes.expert_u[j, b] = scr.expert_u[j, b] if j < 4 else 0.0
+        copy_lane(est, est_saved, b)
+
+
+@jit
+def _rotor_expert_command(cp, pn, cfg, lanes, est, est_saved, out, reset, active, scr, lo, hi):
+    """Phase 1 of the residual env on the rotor plant: the expert at the measurement of t_k with
+    the residual ``out.residual`` added to its virtual accelerations; its rotor commands (and
+    saturation flag) are the command of the period. Drones that do not step keep their state."""
+    _fill_reference(cfg, lanes, scr, lo, hi)
+    for b in range(lo, hi):
+        copy_lane(est_saved, est, b)
+        stepped = _stepped(reset, active, b)
+        for j in range(6):
+            est.residual[j, b] = out.residual[j, b] if stepped else 0.0
+    control_lanes(cp, pn, lanes.meas, scr.reference, est, cfg.dt, scr.expert_u, scr.sliding, scr.singular,
+                  scr.terms, lo, hi)
+    for b in range(lo, hi):
+        if not _stepped(reset, active, b):
+            copy_lane(est, est_saved, b)
+            continue
+        if scr.singular[b]:
+            scr.bad[b] = True
+        for j in range(6):
+            scr.command[j, b] = scr.expert_u[j, b] if j < 5 else 0.0
+            est.residual[j, b] = 0.0
+
+
+def _is_rotor_plant(plant) -> bool:
+    from quad_env.rotors import RotorParams
+
+    return getattr(plant, "instance_class", None) is RotorParams
+
+
+def expert_phase(plant, cp, pn, cfg, lanes, est, est_saved, reset, active, scr, lo, hi):
+    """Phase 3: the expert (nothing for the tracking environment's :class:`NoExpert`; the dry
+    run of :func:`_rotor_expert_observe` on the rotor plant)."""
 
 
 @overload(expert_phase, jit_options={"cache": True})
-def _expert_phase(cp, pn, cfg, lanes, est, est_saved, reset, active, scr, lo, hi):
+def _expert_phase(plant, cp, pn, cfg, lanes, est, est_saved, reset, active, scr, lo, hi):
     if getattr(cp, "instance_class", None) is NoExpert:
-        return lambda cp, pn, cfg, lanes, est, est_saved, reset, active, scr, lo, hi: None
+        return lambda plant, cp, pn, cfg, lanes, est, est_saved, reset, active, scr, lo, hi: None
+    if _is_rotor_plant(plant):
+        def rotor_impl(plant, cp, pn, cfg, lanes, est, est_saved, reset, active, scr, lo, hi):
+            _rotor_expert_observe(cp, pn, cfg, lanes, est, est_saved, reset, active, scr, lo, hi)
+        return rotor_impl
 
-    def impl(cp, pn, cfg, lanes, est, est_saved, reset, active, scr, lo, hi):
+    def impl(plant, cp, pn, cfg, lanes, est, est_saved, reset, active, scr, lo, hi):
         _expert_lanes(cp, pn, cfg, lanes, est, est_saved, reset, active, scr, lo, hi)
     return impl
+
+
+def command_phase(plant, cp, pn, cfg, lanes, est, est_saved, action, out, scr, reset, active, lo, hi):
+    """Phase 1: the commands of the stepped drones (:func:`_commands` on model (5);
+    :func:`_rotor_commands`, then the expert with the residual, on the rotor plant)."""
+
+
+@overload(command_phase, jit_options={"cache": True})
+def _command_phase(plant, cp, pn, cfg, lanes, est, est_saved, action, out, scr, reset, active, lo, hi):
+    if not _is_rotor_plant(plant):
+        def impl(plant, cp, pn, cfg, lanes, est, est_saved, action, out, scr, reset, active, lo, hi):
+            _commands(cfg, pn, lanes, action, out, scr, reset, active, lo, hi)
+        return impl
+    if getattr(cp, "instance_class", None) is NoExpert:
+        def tracking_impl(plant, cp, pn, cfg, lanes, est, est_saved, action, out, scr, reset, active, lo, hi):
+            _rotor_commands(cfg, lanes, action, out, scr, reset, active, lo, hi)
+        return tracking_impl
+
+    def residual_impl(plant, cp, pn, cfg, lanes, est, est_saved, action, out, scr, reset, active, lo, hi):
+        _rotor_commands(cfg, lanes, action, out, scr, reset, active, lo, hi)
+        _rotor_expert_command(cp, pn, cfg, lanes, est, est_saved, out, reset, active, scr, lo, hi)
+    return residual_impl
 
 
 # --------------------------------------------------------------------------------------
@@ -501,7 +653,8 @@ def env_block(lo, hi, reset, active, cfg, cp, pn, lanes, est, est_saved, action,
         if reset[b]:
             _reset_lane(cfg, lanes, out, b)
     _measure(cfg, lanes, reset, lo, hi)
-    _commands(cfg, pn, lanes, action, out, scr, reset, active, lo, hi)
+    command_phase(lanes.plant, cp, pn, cfg, lanes, est, est_saved, action, out, scr, reset, active, lo, hi)
+    _delay_and_apply(cfg, lanes, out, scr, reset, active, lo, hi)
     for b in range(*lane_range(lo, hi)):
         scr.stepped[b] = _stepped(reset, active, b)
         if not scr.stepped[b]:
@@ -509,12 +662,13 @@ def env_block(lo, hi, reset, active, cfg, cp, pn, lanes, est, est_saved, action,
                 scr.command[j, b] = 0.0
     _disturbances(cfg, lanes, scr, scr.stepped, lo, hi)
     # 2. the plant, for the stepped drones (the others are put back), and what follows it
-    for j in range(12):
+    n_state = lanes.x.shape[0]
+    for j in range(n_state):
         for b in range(*lane_range(lo, hi)):
             scr.last[j, b] = lanes.x[j, b]
     advance(lanes.plant, lanes.x, scr.command, scr.held, LaneDisturbance(scr.disturbance), cfg.n_sub, cfg.h,
             scr.work, lo, hi)
-    for j in range(12):
+    for j in range(n_state):
         for b in range(*lane_range(lo, hi)):
             if not scr.stepped[b]:
                 lanes.x[j, b] = scr.last[j, b]
@@ -525,7 +679,7 @@ def env_block(lo, hi, reset, active, cfg, cp, pn, lanes, est, est_saved, action,
             if scr.stepped[b] and not scr.bad[b] and abs(lanes.tilt[b]) < SINGULAR_TOLERANCE:
                 scr.bad[b] = True
     # 3. the expert's next command on the new measurements
-    expert_phase(cp, pn, cfg, lanes, est, est_saved, reset, active, scr, lo, hi)
+    expert_phase(lanes.plant, cp, pn, cfg, lanes, est, est_saved, reset, active, scr, lo, hi)
     # 4. observation and flags
     _observe(cfg, lanes, out, scr, reset, active, lo, hi)
 

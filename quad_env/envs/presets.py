@@ -55,9 +55,44 @@ RESIDUAL_BENCHMARK = {
     "initial_spread": (0.1, 0.05, 0.05, 0.05),
 }
 
+ROTOR_RESIDUAL_BENCHMARK = {
+    "dynamics": "rotors",
+    "vehicle": "crazyflie",
+    "reference": ("butterfly", "lissajous"),
+    "dt": 0.01,
+    "substeps": 2,
+    "duration": 10.0,
+    "motor_tau": (0.01, 0.08),
+    "thrust_to_weight": 2.5,
+    "disturbance": "random-hybrid",
+    "disturbance_ranges": {
+        "offset_range": (-1.0, 1.0),
+        "amplitude_range": (0.0, 1.0),
+        "frequency_range_hz": (0.1, 2.0),
+        "n_terms": 3,
+        "per_channel": True,
+        "channels": "xyz",
+    },
+    "mass_scale": (0.8, 1.2),
+    "inertia_scale": (0.8, 1.2),
+    "sensor_noise": (0.001, 0.001, 0.005, 0.005),
+    "action_delay": 1,
+    "initial_state": "random",
+    "initial_spread": (0.1, 0.05, 0.05, 0.05),
+    "expert": "arptnsmc",
+    # The cascade ARPTNSMC, implicit, with slower laws than the rotor simulator's (inner T_p = 2,
+    # eps_1 = 0.01; outer T_p = 10, eps_1 = 0.05), which diverge more often here at 100 Hz. What
+    # either does here: docs/RESIDUAL_RL.md (scripts/rotor_benchmark_statistics.py).
+    "expert_kwargs": {"discretization": "implicit", "tp": 20.0, "eps1": 0.05, "outer": {"tp": 40.0, "eps1": 0.1}},
+}
+
 PRESETS: dict[str, dict] = {
     "residual-benchmark": RESIDUAL_BENCHMARK,
+    "rotor-residual-benchmark": ROTOR_RESIDUAL_BENCHMARK,
 }
+#: Keywords of a preset that only the residual environment takes (QuadTracking-v0 with a
+#: preset drops them, so pure RL flies the same scenario).
+RESIDUAL_ONLY = ("expert", "expert_kwargs", "residual_scale", "expert_obs_scale")
 
 
 def preset_names() -> list[str]:

@@ -64,7 +64,8 @@ class QuadSB3VecEnv(VecEnv):
         self.full_info = bool(full_info)
         self.render_mode = venv.render_mode
         super().__init__(venv.num_envs, venv.single_observation_space, venv.single_action_space)
-        self._actions = np.zeros((venv.num_envs, 6), dtype=np.float64)
+        self._n_action = venv.params.action_size
+        self._actions = np.zeros((venv.num_envs, self._n_action), dtype=np.float64)
         self._returns = np.zeros(venv.num_envs)
         self._lengths = np.zeros(venv.num_envs, dtype=np.int64)
         self._t0 = time.time()
@@ -82,8 +83,8 @@ class QuadSB3VecEnv(VecEnv):
 
     def step_async(self, actions: np.ndarray) -> None:
         a = np.asarray(actions, dtype=np.float64)
-        if a.shape != (self.num_envs, 6):
-            a = a.reshape(self.num_envs, 6)
+        if a.shape != (self.num_envs, self._n_action):
+            a = a.reshape(self.num_envs, self._n_action)
         self._actions = a
 
     def step_wait(self):

@@ -67,7 +67,7 @@ class _QuadVectorBase(VectorEnv):
         self.metadata = {"render_modes": ["rgb_array"], "render_fps": 10, "autoreset_mode": self.autoreset_mode}
         self.render_mode = render_mode
         self.single_observation_space = observation_space(self.params)
-        self.single_action_space = action_space()
+        self.single_action_space = action_space(self.params)
         self.observation_space = batch_space(self.single_observation_space, self.num_envs)
         self.action_space = batch_space(self.single_action_space, self.num_envs)
         self._rngs: list = [None] * self.num_envs
@@ -92,7 +92,7 @@ class _QuadVectorBase(VectorEnv):
 
     @property
     def states(self) -> np.ndarray:
-        """True plant states (N, 12), a copy."""
+        """True plant states (N, 12), (N, 16) on the rotor plant, a copy."""
         return self.batch.x.copy()
 
     def _draw(self, rows) -> None:
@@ -164,16 +164,17 @@ class _QuadVectorBase(VectorEnv):
         return b.obs.copy(), info
 
     def _check_actions(self, actions) -> None:
+        k = self.params.action_size
         try:
             a = np.asarray(actions, dtype=np.float64)
         except (TypeError, ValueError):
-            raise ValueError(f"actions must be numbers of shape ({self.num_envs}, 6)") from None
-        if a.shape != (self.num_envs, 6):
-            raise ValueError(f"actions must have shape ({self.num_envs}, 6), got {a.shape}")
+            raise ValueError(f"actions must be numbers of shape ({self.num_envs}, {k})") from None
+        if a.shape != (self.num_envs, k):
+            raise ValueError(f"actions must have shape ({self.num_envs}, {k}), got {a.shape}")
         if not np.all(np.isfinite(a)):
             i, j = np.argwhere(~np.isfinite(a))[0]
             raise ValueError(f"actions has a non-finite entry {a[i, j]} at drone {i}, channel {j}")
-        self._action[...] = a  # the kernel clips to [-1, 1]
+        self._action[:, :k] = a  # the kernel clips to [-1, 1]
 
     def step(self, actions):
         if not self._started:

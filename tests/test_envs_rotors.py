@@ -1,0 +1,220 @@
+"""The environments on the rotor plant (``dynamics="rotors"``) and QuadRotorResidualBenchmark-v0.
+
+Claims checked: both checkers pass with every knob on; the vector environment equals single
+environments seeded seed + i (autoresets included); a zero residual reproduces the simulator's
+closed loop of the same rotor controller bit for bit; the tracking env's four rotor commands
+reach the plant; the residual enters the cascade's virtual accelerations; bad keywords are
+one-line errors.
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import quad_env  # noqa: F401
+from controllers import make_controller
+from quad_env.envs.vector import QuadTrackingResidualVectorEnv, QuadTrackingVectorEnv
+from quad_env.rotors import make_vehicle
+from quad_env.simulator import simulate
+
+# every knob of the rotor benchmark on, plus drag mismatch; short episodes
+ROTOR_KNOBS = dict(preset="rotor-residual-benchmark", drag_scale=(0.7, 1.3), duration=0.5)
+TRACKING_KNOBS = dict(ROTOR_KNOBS)
+
+
+def make(env_id, **kwargs):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        return gym.make(env_id, **kwargs)
+
+
+@pytest.mark.parametrize("env_id, knobs", [
+    ("QuadTrackingResidual-v0", dict(dynamics="rotors")),
+    ("QuadTracking-v0", dict(dynamics="rotors")),
+    ("QuadRotorResidualBenchmark-v0", dict(drag_scale=(0.7, 1.3), duration=0.5)),
+    ("QuadTracking-v0", TRACKING_KNOBS),
+], ids=["residual", "tracking", "benchmark", "tracking-benchmark"])
+def test_checkers_on_rotor_envs(env_id, knobs):
+    from gymnasium.utils.env_checker import check_env
+    from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+    env = make(env_id, **knobs)
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        check_env(env.unwrapped, skip_render_check=True)
+        sb3_check_env(env.unwrapped, warn=True)
+    env.close()
+
+
+def test_spaces_on_rotors():
+    res = make("QuadRotorResidualBenchmark-v0")
+    trk = make("QuadTracking-v0", preset="rotor-residual-benchmark")
+    assert res.action_space.shape == (6,) and res.observation_space.shape == (49,)
+    assert trk.action_space.shape == (4,) and trk.observation_space.shape == (43,)
+    obs, info = res.reset(seed=0)
+    assert info["control"].shape == (4,) and info["expert_control"].shape == (4,)
+    assert res.unwrapped.state.shape == (16,)
+    p = trk.unwrapped.params
+    assert p.dynamics == "rotors" and p.expert is None and p.action_delay == 1  # the same scenario, no expert
+
+
+def test_vector_drone_equals_single_env_seeded_seed_plus_i_on_rotors():
+    n = 3
+    kwargs = dict(ROTOR_KNOBS, duration=0.2)  # 20 steps: every drone ends and is autoreset
+    vec = QuadTrackingResidualVectorEnv(n, **kwargs)
+    singles = [make("QuadTrackingResidual-v0", **kwargs) for _ in range(n)]
+    obs_v, _ = vec.reset(seed=7)
+    obs_s = [env.reset(seed=7 + i)[0] for i, env in enumerate(singles)]
+    np.testing.assert_array_equal(obs_v, np.stack(obs_s))
+    rng = np.random.default_rng(3)
+    resets = 0
+    for _ in range(45):
+        a = 0.5 * rng.uniform(-1, 1, (n, 6))
+        ov, rv, tv, trv, iv = vec.step(a)
+        for i, env in enumerate(singles):
+            if getattr(env, "_done", False):
+                o, info = env.reset()
+                env._done = False
+                resets += 1
+                np.testing.assert_array_equal(ov[i], o)
+                continue
+            o, r, t, tr, info = env.step(a[i])
+            np.testing.assert_array_equal(ov[i], o)
+            assert rv[i] == r and tv[i] == t and trv[i] == tr
+            np.testing.assert_array_equal(iv["control"][i], info["control"])
+            np.testing.assert_array_equal(iv["expert_control"][i], info["expert_control"])
+            np.testing.assert_array_equal(vec.batch.x[i], env.unwrapped.state)
+            env._done = t or tr
+    assert resets >= n
+
+
+def test_tracking_vector_equals_single_on_rotors():
+    n = 2
+    vec = QuadTrackingVectorEnv(n, dynamics="rotors", motor_tau=(0.01, 0.05), sensor_noise=0.001)
+    singles = [make("QuadTracking-v0", dynamics="rotors", motor_tau=(0.01, 0.05), sensor_noise=0.001)
+               for _ in range(n)]
+    vec.reset(seed=11)
+    for i, env in enumerate(singles):
+        env.reset(seed=11 + i)
+    rng = np.random.default_rng(0)
+    for _ in range(10):
+        a = 0.05 * rng.uniform(-1, 1, (n, 4))
+        ov = vec.step(a)[0]
+        for i, env in enumerate(singles):
+            np.testing.assert_array_equal(ov[i], env.step(a[i])[0])
+
+
+@pytest.mark.parametrize("expert, kwargs", [
+    ("arptnsmc", {"discretization": "implicit"}),  # the benchmark's expert (a cascade)
+    ("geometric", {}),                             # a rotor controller of its own
+])
+def test_zero_residual_reproduces_the_simulators_rotor_run(expert, kwargs):
+    dt, duration, tau = 0.002, 0.6, 0.03
+    env = make("QuadTrackingResidual-v0", dynamics="rotors", vehicle="crazyflie", motor_tau=tau, dt=dt,
+               duration=duration, expert=expert, expert_kwargs=kwargs, reference="lissajous", disturbance=0.5,
+               initial_state=[0.05, 0, 0.02, 0, 0, 0, 0, 0, 0, 0, 0, 0], initial_state_order="grouped",
+               safe_box={"position": 10.0, "rate": 500.0, "speed": 100.0, "attitude": 3.0})
+    env.reset(seed=0)
+    states = [env.unwrapped.state]
+    for _ in range(int(round(duration / dt))):
+        *_, term, trunc, _ = env.step(np.zeros(6))
+        states.append(env.unwrapped.state)
+        assert not term
+    vehicle = make_vehicle("crazyflie", tau, 2.5)
+    law_kwargs = {"derivative": "designed", **kwargs} if expert.startswith("arptnsmc") else kwargs
+    controller = make_controller(expert, dynamics="rotors", vehicle=vehicle, **law_kwargs)
+    res = simulate(controller, "lissajous", 0.5, x0=[0.05, 0, 0.02, 0, 0, 0, 0, 0, 0, 0, 0, 0], x0_order="grouped",
+                   duration=duration, dt=dt, plant=vehicle)
+    n = res.state.shape[0]
+    np.testing.assert_array_equal(np.array(states)[:n], res.state[:, 0, :])
+
+
+def test_rotor_commands_reach_the_plant_and_zero_action_is_hover():
+    env = make("QuadTracking-v0", dynamics="rotors", motor_tau=0.0, reference="butterfly",
+               initial_state="random", initial_spread=0.0)
+    env.reset(seed=0)
+    p = env.unwrapped.params
+    hover = p.vehicle.hover_speed
+    _, _, _, _, info = env.step(np.zeros(4))
+    np.testing.assert_allclose(info["control"], hover)
+    np.testing.assert_allclose(env.unwrapped.state[12:], hover)  # tau_m = 0: the speeds are the commands
+    _, _, _, _, info = env.step(np.array([1.0, -1.0, 0.5, 0.0]))
+    span = p.vehicle.w_max - hover
+    np.testing.assert_allclose(info["control"], hover + span * np.array([1.0, -1.0, 0.5, 0.0]))
+    np.testing.assert_allclose(env.unwrapped.state[12:], np.clip(info["control"], 0, p.vehicle.w_max))
+
+
+def test_residual_enters_the_virtual_accelerations():
+    """A residual on z raises the thrust (so z rises against the zero-residual run); one on psi
+    turns the yaw; phi, theta errors are not tracked (0) on the rotor plant."""
+    kwargs = dict(dynamics="rotors", motor_tau=0.0, dt=0.002, duration=0.2, reference="butterfly",
+                  initial_state="random", initial_spread=0.0, expert_kwargs={"discretization": "implicit"})
+    runs = {}
+    for name, action in (("zero", np.zeros(6)), ("up", np.array([0, 0, 1.0, 0, 0, 0])),
+                         ("yaw", np.array([0, 0, 0, 0, 0, 1.0]))):
+        env = make("QuadTrackingResidual-v0", **kwargs)
+        env.reset(seed=0)
+        for _ in range(50):
+            *_, info = env.step(action)
+        runs[name] = (env.unwrapped.state, info)
+    assert runs["up"][0][2] > runs["zero"][0][2] + 1e-3
+    assert runs["yaw"][0][5] > runs["zero"][0][5] + 1e-4  # (the yaw law resists it)
+    assert runs["zero"][1]["error"][3] == 0.0 and runs["zero"][1]["error"][4] == 0.0
+    np.testing.assert_array_equal(runs["up"][1]["residual_acceleration"], [0, 0, 5.0, 0, 0, 0])
+
+
+def test_observation_holds_rotor_speeds_and_expert_virtual_accelerations():
+    env = make("QuadTrackingResidual-v0", dynamics="rotors", motor_tau=0.05)
+    obs, _ = env.reset(seed=0)
+    u = env.unwrapped
+    hover = u.params.vehicle.hover_speed
+    np.testing.assert_allclose(obs[45:49], u.state[12:] / hover - 1.0, atol=1e-6)
+    assert np.all(np.isfinite(obs)) and np.any(obs[39:45] != 0.0)
+
+
+@pytest.mark.parametrize("kwargs, match", [
+    (dict(dynamics="wings"), "dynamics must be one of"),
+    (dict(vehicle="crazyflie"), "applies to dynamics='rotors' only"),
+    (dict(dynamics="rotors", vehicle="hexacopter"), "vehicle must be one of"),
+    (dict(dynamics="rotors", motor_tau=-0.1), "motor_tau"),
+    (dict(dynamics="rotors", motor_tau=(0.0, 0.05)), "must not include 0"),
+    (dict(dynamics="rotors", thrust_to_weight=0.5), "thrust-to-weight"),
+    (dict(dynamics="rotors", expert="nope"), "unknown controller"),
+])
+def test_bad_rotor_keywords(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        make("QuadTrackingResidual-v0", **kwargs)
+
+
+def test_geometric_is_a_rotor_expert_only():
+    with pytest.raises(ValueError, match="rotor plant only|runs on dynamics"):
+        make("QuadTrackingResidual-v0", expert="geometric")
+    env = make("QuadTrackingResidual-v0", dynamics="rotors", expert="geometric")
+    env.reset(seed=0)
+    assert np.all(np.isfinite(env.step(np.zeros(6))[0]))
+
+
+def test_motor_tau_is_drawn_per_episode_and_divergence_is_reported():
+    env = make("QuadRotorResidualBenchmark-v0", residual_scale=100.0)
+    taus = []
+    for seed in range(5):
+        env.reset(seed=seed)
+        taus.append(env.unwrapped.episode.motor_tau)
+        for _ in range(1000):
+            obs, r, term, trunc, info = env.step(np.ones(6))  # a large residual on every channel crashes
+            assert np.all(np.isfinite(obs)) and np.isfinite(r)
+            if term or trunc:
+                break
+        assert term and info["diverged"]
+    assert len(set(taus)) == 5 and all(0.01 <= t <= 0.08 for t in taus)
+
+
+def test_the_presets_expert_parameters_stay_with_its_expert():
+    same = make("QuadRotorResidualBenchmark-v0", expert="arptnsmc").unwrapped.params.expert
+    assert same.inner.discretization == "implicit" and same.inner.tp == 20.0 and same.outer.tp == 40.0
+    other = make("QuadRotorResidualBenchmark-v0", expert="cntsmc").unwrapped.params.expert
+    assert other.name == "cntsmc"
