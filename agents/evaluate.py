@@ -226,7 +226,119 @@ def evaluate(env_id: str, env_kwargs: dict, model=None, *, episodes: int = 20, s
     return {"episodes": len(seeds), "policies": policies}
 
 
-RESIDUAL_ONLY_KWARGS = ("expert", "expert_kwargs", "residual_scale", "expert_obs_scale")
+PAIRED_KEYS = ("rmse", "chattering", "max_error")
+
+
+@dataclass
+class TrainedModel:
+    """A model to evaluate: the SB3 model, its observation normaliser, its training seed and path."""
+
+    model: object
+    normalizer: object = None
+    seed: int | None = None
+    path: str | None = None
+
+
+def _column(rows: list, key: str) -> list:
+    return [None if r is None else r[key] for r in rows]
+
+
+def _pooled(episode_sets: list, dt: float, labels: list) -> tuple[dict, list, list]:
+    """summarize() of the pooled episodes plus ``"aggregate"`` (mean, IQM and their bootstrap
+    intervals over seeds x episodes, resampled by seed: agents.stats), and the per-episode rows."""
+    from agents.stats import aggregate
+
+    episodes = [e for eps in episode_sets for e in eps]
+    rows = [episode_metrics(e, dt) for e in episodes]
+    groups = [lab for lab, eps in zip(labels, episode_sets) for _ in eps]
+    summary = summarize(episodes, dt)
+    kept = [(r, g) for r, g in zip(rows, groups) if r is not None]
+    summary["aggregate"] = aggregate([r for r, _ in kept], METRIC_KEYS,
+                                     groups=[g for _, g in kept] if len(set(groups)) > 1 else None)
+    return summary, rows, groups
+
+
+def evaluate_models(env_id: str, env_kwargs: dict, models: list, *, episodes: int = 20,
+                    seed: int = HELDOUT_SEED_BASE, pure_rl: list = (), pure_rl_env_id: str = PURE_RL_ENV_ID,
+                    pure_rl_kwargs: dict | None = None, baselines: tuple = (), lowpass_alpha: float | None = None,
+                    ) -> dict:
+    """The evaluation JSON of a set of trained residual models (training seeds) on the same
+    held-out episodes: :func:`evaluate`'s ``{"episodes", "policies"}``, the residual and pure RL
+    pooled over seeds x episodes (each policy's ``"aggregate"``), plus
+
+    ``"relative_change"``
+        ``{"rmse" | "chattering" | "max_error": {"mean", "ci95", "iqm", "iqm_ci95", "pairs"}}``
+        of ``residual / expert - 1`` per (model, episode) pair (so -0.25 is 25 % better), the
+        interval a two-level bootstrap over training seeds and episodes (:mod:`agents.stats`);
+        pairs where either diverged are left out (the diverged shares say how many);
+    ``"relative_change_to"``
+        the same against each baseline of ``baselines`` (:mod:`agents.baselines`);
+    ``"per_seed"``
+        per model: its seed, path, summary and relative change to the expert;
+    ``"pure_rl_per_seed"``
+        per pure-RL model: its seed, path and summary;
+    ``"lowpass"``
+        the tuned alpha and its tuning table (when the low-pass baseline is flown).
+    """
+    from agents.baselines import geometric_env_kwargs, lowpass_factory, tune_lowpass
+    from agents.stats import paired_relative_change
+
+    seeds = held_out_seeds(seed, episodes)
+    expert_eps, dt = evaluate_policy_on(env_id, env_kwargs, seeds, lambda env: zero_policy(env.action_space))
+    expert_rows = [episode_metrics(e, dt) for e in expert_eps]
+    result: dict = {"episodes": len(seeds), "policies": {"expert": summarize(expert_eps, dt)}}
+
+    def fly(model: TrainedModel, eid, kwargs):
+        return evaluate_policy_on(eid, kwargs, seeds, lambda env: model_policy(
+            model.model, env.single_observation_space, model.normalizer))[0]
+
+    residual_sets, per_seed = [], []
+    for m in models:
+        eps = fly(m, env_id, env_kwargs)
+        rows = [episode_metrics(e, dt) for e in eps]
+        residual_sets.append(eps)
+        per_seed.append({"seed": m.seed, "model": m.path, "residual": summarize(eps, dt),
+                         "relative_change": {k: paired_relative_change(_column(rows, k), _column(expert_rows, k))
+                                             for k in PAIRED_KEYS}})
+    labels = [m.seed if m.seed is not None else i for i, m in enumerate(models)]
+    residual_rows, groups = [], []
+    if models:
+        result["policies"]["residual"], residual_rows, groups = _pooled(residual_sets, dt, labels)
+        paired_groups = groups if len(set(groups)) > 1 else None
+        result["relative_change"] = {
+            k: paired_relative_change(_column(residual_rows, k), _column(expert_rows, k) * len(models),
+                                      groups=paired_groups) for k in PAIRED_KEYS}
+        result["per_seed"] = per_seed
+    if pure_rl:
+        kwargs = pure_rl_env_kwargs(env_id, env_kwargs) if pure_rl_kwargs is None else pure_rl_kwargs
+        pure_sets = [fly(m, pure_rl_env_id, kwargs) for m in pure_rl]
+        result["policies"]["pure_rl"], _, _ = _pooled(pure_sets, dt, [m.seed for m in pure_rl])
+        result["pure_rl_per_seed"] = [{"seed": m.seed, "model": m.path, "pure_rl": summarize(eps, dt)}
+                                      for m, eps in zip(pure_rl, pure_sets)]
+    baseline_rows = {}
+    for name in baselines:
+        if name == "lowpass":
+            tuning = tune_lowpass(env_id, env_kwargs) if lowpass_alpha is None else {"alpha": float(lowpass_alpha)}
+            result["lowpass"] = tuning
+            eps, _ = evaluate_policy_on(env_id, env_kwargs, seeds, lowpass_factory(tuning["alpha"]))
+        elif name == "geometric":
+            eps, _ = evaluate_policy_on(env_id, geometric_env_kwargs(env_kwargs), seeds,
+                                        lambda env: zero_policy(env.action_space))
+        else:
+            raise ValueError(f"unknown baseline {name!r}")
+        result["policies"][name] = summarize(eps, dt)
+        baseline_rows[name] = [episode_metrics(e, dt) for e in eps]
+    if models and baseline_rows:
+        paired_groups = groups if len(set(groups)) > 1 else None
+        result["relative_change_to"] = {
+            name: {k: paired_relative_change(_column(residual_rows, k), _column(rows, k) * len(models),
+                                             groups=paired_groups) for k in PAIRED_KEYS}
+            for name, rows in baseline_rows.items()}
+    return result
+
+
+from quad_env.envs.presets import RESIDUAL_ONLY as RESIDUAL_ONLY_KWARGS  # noqa: E402  (one list)
+
 TRACKING_ONLY_KWARGS = ("action_scale", "action_offset")
 
 
@@ -248,6 +360,28 @@ def pure_rl_env_kwargs(env_id: str, env_kwargs: dict, pure_rl_trained_kwargs: di
 def pretrained_paths(name: str = PRETRAINED_NAME) -> tuple[Path, Path]:
     """The shipped model zip and its JSON description."""
     return PRETRAINED_DIR / f"{name}.zip", PRETRAINED_DIR / f"{name}.json"
+
+
+ROTOR_PRETRAINED_DIR = PRETRAINED_DIR / "rotor"
+PRETRAINED_SETS = ("paper", "rotor")
+
+
+def load_pretrained_rotor() -> list:
+    """The shipped residual policies of the rotor benchmark, one per training seed:
+    ``[(model, spec, seed, path)]`` (agents/pretrained/rotor/seed<S>.zip, written by
+    scripts/rotor_benchmark_report.py --ship)."""
+    import re
+
+    from agents.policy import load_policy
+
+    zips = sorted(ROTOR_PRETRAINED_DIR.glob("seed*.zip"), key=lambda p: int(re.findall(r"\d+", p.stem)[0]))
+    if not zips:
+        raise ValueError(f"no pretrained rotor policies shipped in {ROTOR_PRETRAINED_DIR}")
+    out = []
+    for path in zips:
+        model, spec = load_policy(path)
+        out.append((model, spec, int(re.findall(r"\d+", path.stem)[0]), str(path.relative_to(PRETRAINED_DIR.parent))))
+    return out
 
 
 def load_pretrained(name: str = PRETRAINED_NAME):
@@ -288,4 +422,20 @@ def format_table(result: dict) -> str:
     lines = ["  ".join(str(c).ljust(w) for c, w in zip(header, widths))]
     lines.append("  ".join("-" * w for w in widths))
     lines += ["  ".join(str(c).ljust(w) for c, w in zip(r, widths)) for r in rows]
-    return f"{result['episodes']} episodes (mean ± std over episodes that did not diverge)\n" + "\n".join(lines)
+    n_seeds = len(result.get("per_seed", [])) or 1
+    out = f"{result['episodes']} episodes (mean ± std over episodes that did not diverge)"
+    if n_seeds > 1:
+        out += f", residual and pure RL pooled over {n_seeds} training seeds"
+    out += "\n" + "\n".join(lines)
+    blocks = [("residual / expert - 1", result.get("relative_change"))]
+    blocks += [(f"residual / {name} - 1", rc) for name, rc in result.get("relative_change_to", {}).items()]
+    for title, rc in blocks:
+        if rc:
+            cells = [f"{k} {_pct(v['mean'])} [{_pct(v['ci95'][0]) if v['ci95'] else 'n/a'}, "
+                     f"{_pct(v['ci95'][1]) if v['ci95'] else 'n/a'}]" for k, v in rc.items()]
+            out += f"\n{title} per episode pair, mean [95 % CI]: " + "; ".join(cells)
+    return out
+
+
+def _pct(x) -> str:
+    return "n/a" if x is None else f"{100 * x:+.1f} %"

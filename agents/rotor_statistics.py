@@ -25,14 +25,14 @@ VARIANTS = (
      {"action_delay": 0, "motor_tau": 0.02, "mass_scale": 1.0, "inertia_scale": 1.0}),
 )
 
-#: (name, label, expert, expert_kwargs or None for the preset's)
+#: (name, label, expert, environment keywords over the variant's; None: the preset's expert)
 CONTROLLERS = (
-    ("arptnsmc", "the expert: cascade ARPTNSMC, implicit, the preset's laws (inner T_p 20, eps_1 0.05; "
-     "outer 40, 0.1)", "arptnsmc", None),
+    ("arptnsmc", "the expert: cascade ARPTNSMC, implicit, the preset's laws, delay compensation", "arptnsmc", None),
+    ("arptnsmc-no-prediction", "the expert without delay compensation", "arptnsmc", {"delay_compensation": False}),
     ("arptnsmc-default", "cascade ARPTNSMC, implicit, the rotor simulator's laws (inner T_p 2, eps_1 0.01; "
-     "outer 10, 0.05)", "arptnsmc", {"discretization": "implicit"}),
-    ("cntsmc", "cascade CNTSMC", "cntsmc", {}),
-    ("geometric", "geometric (Lee 2010), crazyflie gains", "geometric", {}),
+     "outer 10, 0.05; w_f 35), delay compensation", "arptnsmc", {"expert_kwargs": {"discretization": "implicit"}}),
+    ("cntsmc", "cascade CNTSMC, delay compensation", "cntsmc", {"expert_kwargs": {}}),
+    ("geometric", "geometric (Lee 2010), crazyflie gains, delay compensation", "geometric", {"expert_kwargs": {}}),
 )
 
 
@@ -43,13 +43,11 @@ def measure(episodes: int = 128, seed: int = 900_000) -> dict:
     out = {"env": ENV_ID, "episodes": int(episodes), "seed": int(seed), "variants": {}}
     for name, what, overrides in VARIANTS:
         rows = {}
-        for cname, label, expert, expert_kwargs in CONTROLLERS:
-            kwargs = dict(overrides)
-            if expert_kwargs is not None:
-                kwargs["expert_kwargs"] = expert_kwargs
+        for cname, label, expert, extra in CONTROLLERS:
+            kwargs = {**overrides, **(extra or {})}
             arrays = fly_chunk(ENV_ID, kwargs, expert, seed, 0, episodes)
             summary = controller_summary(arrays)
-            rows[cname] = {"label": label, "expert": expert, "expert_kwargs": expert_kwargs,
+            rows[cname] = {"label": label, "expert": expert, "keywords": extra,
                            "diverged_share": summary["diverged_share"],
                            "diverged_share_ci95": summary["diverged_share_ci95"],
                            "rmse": summary["rmse"], "chattering": summary["chattering"],

@@ -48,6 +48,7 @@ BLOCKS: tuple[Block, ...] = (
     Block("residual-rl-results", "docs/RESIDUAL_RL.md", "agents.rl_report:results"),
     Block("residual-rl-readme", "README.md", "agents.rl_report:readme"),
     Block("rotor-benchmark-statistics", "docs/RESIDUAL_RL.md", "agents.rotor_statistics:markdown"),
+    Block("rotor-benchmark-results", "docs/RESIDUAL_RL.md", "agents.rotor_report:markdown"),
     Block("performance", "README.md", "quad_env.benchmark:readme_table"),
     Block("peer-comparison", "docs/PERFORMANCE.md", "quad_env.benchmark:peer_table"),
 )

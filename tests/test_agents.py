@@ -272,10 +272,12 @@ def test_evaluate_json_has_the_documented_fields(sac_run, capsys):
     code = main(["evaluate", "--model", model, "--episodes", "2", "--json", "--env-kwargs", "duration=1.0"])
     assert code == 0
     result = json.loads(capsys.readouterr().out)
-    assert set(result) == {"episodes", "policies"} and result["episodes"] == 2
+    assert set(result) == {"episodes", "policies", "relative_change", "per_seed"} and result["episodes"] == 2
     assert set(result["policies"]) == {"expert", "residual"}
-    for stats in result["policies"].values():
-        assert set(stats) == set(METRIC_KEYS) | {"diverged_share"}
+    assert set(result["relative_change"]) == {"rmse", "chattering", "max_error"}
+    assert {"mean", "ci95"} <= set(result["relative_change"]["rmse"]) and len(result["per_seed"]) == 1
+    for name, stats in result["policies"].items():
+        assert set(stats) == set(METRIC_KEYS) | {"diverged_share"} | ({"aggregate"} if name == "residual" else set())
         for key in METRIC_KEYS:
             assert set(stats[key]) == {"mean", "std"} and stats[key]["mean"] >= 0
         assert 0.0 <= stats["diverged_share"] <= 1.0
@@ -284,6 +286,23 @@ def test_evaluate_json_has_the_documented_fields(sac_run, capsys):
     code = main(["evaluate", "--model", model, "--episodes", "2"])
     assert code == 0
     assert "residual vs expert" in capsys.readouterr().out
+
+
+def test_evaluate_several_models_reports_per_seed_and_pooled(sac_run, capsys):
+    config, _ = sac_run
+    best, final = f"{config.out}/best_model.zip", f"{config.out}/final_model.zip"
+    code = main(["evaluate", "--model", best, final, "--episodes", "2", "--json", "--env-kwargs", "duration=1.0",
+                 "--baselines", "lowpass", "--lowpass-alpha", "0.5"])
+    assert code == 0
+    result = json.loads(capsys.readouterr().out)
+    assert len(result["per_seed"]) == 2 and set(result["relative_change_to"]) == {"lowpass"}
+    assert result["lowpass"] == {"alpha": 0.5} and "lowpass" in result["policies"]
+    assert result["relative_change"]["rmse"]["pairs"] <= 4
+    assert main(["evaluate", "--model", best, "--baselines", "magic"]) == 2
+    assert main(["evaluate", "--model", best, final, "--record"]) == 2
+    assert main(["evaluate", "--model", best, "--lowpass-alpha", "1.5"]) == 2
+    err = capsys.readouterr().err
+    assert "Traceback" not in err and err.count("\n") == 3
 
 
 def test_evaluate_pure_rl(tmp_path, capsys):

@@ -215,6 +215,41 @@ def test_motor_tau_is_drawn_per_episode_and_divergence_is_reported():
 
 def test_the_presets_expert_parameters_stay_with_its_expert():
     same = make("QuadRotorResidualBenchmark-v0", expert="arptnsmc").unwrapped.params.expert
-    assert same.inner.discretization == "implicit" and same.inner.tp == 20.0 and same.outer.tp == 40.0
+    assert same.inner.discretization == "implicit" and same.inner.tp == 10.0 and same.outer.tp == 40.0
+    assert same.filter_frequency == 20.0
     other = make("QuadRotorResidualBenchmark-v0", expert="cntsmc").unwrapped.params.expert
     assert other.name == "cntsmc"
+
+
+def _fly(n, seed, **kwargs):
+    env = QuadTrackingResidualVectorEnv(n, **kwargs)
+    env.reset(seed=seed)
+    states, diverged, done = [], np.zeros(n, dtype=bool), np.zeros(n, dtype=bool)
+    for _ in range(env.params.horizon):
+        _, _, term, trunc, info = env.step(np.zeros((n, 6)))
+        states.append(env.batch.x.copy())
+        diverged |= term & ~done
+        done |= term | trunc
+    return np.array(states), diverged
+
+
+def test_delay_compensation_is_nothing_without_a_delay():
+    base = dict(preset="rotor-residual-benchmark", action_delay=0, duration=0.5)
+    a, _ = _fly(3, 5, **base, delay_compensation=False)
+    b, _ = _fly(3, 5, **base, delay_compensation=True)
+    np.testing.assert_array_equal(a, b)
+
+
+def test_delay_compensation_keeps_the_expert_flying_under_the_delay():
+    """The claim behind the benchmark's expert: with the one-step delay it loses most episodes
+    without the predictor and few with it (docs/RESIDUAL_RL.md has the 128-episode numbers)."""
+    _, without = _fly(16, 900_000, preset="rotor-residual-benchmark", delay_compensation=False, duration=3.0)
+    _, with_prediction = _fly(16, 900_000, preset="rotor-residual-benchmark", duration=3.0)
+    assert without.sum() >= 8 and with_prediction.sum() <= 2
+
+
+def test_bad_delay_compensation_keyword():
+    with pytest.raises(ValueError, match="delay_compensation must be True or False"):
+        make("QuadTrackingResidual-v0", dynamics="rotors", delay_compensation="yes")
+    with pytest.raises(ValueError, match="applies to dynamics='rotors' only"):
+        make("QuadTrackingResidual-v0", delay_compensation=True)

@@ -44,6 +44,18 @@ QuadResidualBenchmark-v0: &residual
   warmup: zero
   warmup_noise_std: 0.05
 
+# The rotor benchmark (issue 12): the residual on the position loop's virtual accelerations
+# only (x, y, z, up to 3 m/s^2 on the 27 g crazyflie), the same reward shape as above. The
+# budget of every seed is 40k steps (the issue allows 300k; this is what one session's two
+# cores could run for 5 + 5 seeds).
+QuadRotorResidualBenchmark-v0:
+  <<: *residual
+  n_timesteps: !!float 4e4
+  env_kwargs:
+    residual_scale: [3, 3, 3, 0, 0, 0]
+    smoothness_scale: [10, 10, 10, 1000000, 1000000, 1000000]
+    reward_weights: {alive: 0.0, position: 60.0, attitude: 15.0, smoothness: 0.05, effort: 0.03}
+
 # The same on the plain residual environment (give the scenario with --env-kwargs preset=...).
 QuadTrackingResidual-v0:
   <<: *residual

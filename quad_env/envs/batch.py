@@ -70,7 +70,9 @@ class DroneBatch:
             sliding=np.zeros((6, n)), singular=np.zeros(n, dtype=np.bool_), terms=model_terms(n),
             bad=np.zeros(n, dtype=np.bool_), stepped=np.zeros(n, dtype=np.bool_),
             expert_ran=np.zeros(n, dtype=np.bool_), effort=np.zeros(n), smooth=np.zeros(n), e_pos=np.zeros(n),
-            e_att=np.zeros(n), e_vel=np.zeros(n))
+            e_att=np.zeros(n), e_vel=np.zeros(n), predicted=np.zeros((n_state, n)),
+            pred_held=np.zeros((n_held, n)), pred_work=rk4_work(n_state, n), pred_command=np.zeros((6, n)),
+            pred_zero=np.zeros((sub, 3, 6, n)))
         expert = params.expert
         if expert is not None:
             self.expert_record = expert.kernel_record()
@@ -79,7 +81,8 @@ class DroneBatch:
         else:
             self.expert_record = kernels.NoExpert(False)
             self.expert_state = self.expert_saved = ()
-        self.nominal = params.nominal.record()
+        # the expert's nominal model: the body of model (5), or the rotor vehicle (body and motors)
+        self.nominal = params.vehicle.record() if params.rotors else params.nominal.record()
         self.plant_scales = np.ones((n, 3))
         self._all = np.ones(n, dtype=np.bool_)
         self._none = np.zeros(n, dtype=np.bool_)

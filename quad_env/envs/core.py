@@ -86,6 +86,9 @@ KWARG_DOCS = {
     "vehicle": "rotors: the vehicle preset of quad_env.rotors (crazyflie, paper); default crazyflie",
     "motor_tau": "rotors: motor time constant tau_m [s], a number or a range (low, high) drawn per episode",
     "thrust_to_weight": "rotors: thrust of the four rotors at full speed over the nominal weight",
+    "expert_motor_tau": "rotors: tau_m of the expert's model of the motors (default: the low end of motor_tau)",
+    "delay_compensation": "rotors, residual env: the expert acts on the state predicted action_delay periods "
+                          "ahead by its nominal model (a Smith predictor)",
     "expert": "residual env: a registered controller's name (controllers.registry) or a compiled Controller",
     "expert_kwargs": "residual env: keyword arguments of the expert",
     "tp": "T_p of ARPTNSMC (the expert's and the observed surface's)",
@@ -182,6 +185,12 @@ def _sensor_noise(value) -> tuple:
     return tuple(float(v) for v in arr)
 
 
+def _flag(name: str, value) -> bool:
+    if not isinstance(value, (bool, np.bool_)):
+        raise _err(f"{name} must be True or False, got {value!r}")
+    return bool(value)
+
+
 def _dict_override(name: str, value, defaults: dict) -> dict:
     if value is None:
         return dict(defaults)
@@ -238,6 +247,7 @@ class EnvParams:
     dynamics: str = "paper"       #: "paper" (model (5)) or "rotors"
     vehicle: Any = None           #: rotors: the nominal RotorVehicle (the expert's model; its w_max is the plant's)
     motor_tau: tuple = (0.0, 0.0)  #: rotors: tau_m range of the plant
+    delay_compensation: bool = False  #: rotors: the expert acts on the state predicted action_delay ahead
     kwargs: dict = field(default_factory=dict, compare=False, hash=False)
 
     @property
@@ -400,7 +410,7 @@ def make_env_params(residual: bool, kwargs: dict | None = None, *, max_episode_s
             merged.pop("expert_kwargs", None)  # the preset's expert parameters belong to its expert
     merged.update(given)
     only_tracking = {"action_scale", "action_offset"}
-    only_residual = {"expert", "expert_kwargs", "residual_scale", "expert_obs_scale"}
+    only_residual = {"expert", "expert_kwargs", "residual_scale", "expert_obs_scale", "delay_compensation"}
     valid = set(KWARG_DOCS) - {"preset", "max_episode_steps"} - (only_tracking if residual else only_residual)
     for k in merged:
         if k not in valid:
@@ -421,7 +431,7 @@ def make_env_params(residual: bool, kwargs: dict | None = None, *, max_episode_s
     if dynamics not in DYNAMICS:
         raise _err(f"dynamics must be one of {', '.join(DYNAMICS)}, got {dynamics!r}")
     rotors = dynamics == "rotors"
-    for k in ("vehicle", "motor_tau", "thrust_to_weight"):
+    for k in ("vehicle", "motor_tau", "thrust_to_weight", "delay_compensation", "expert_motor_tau"):
         if k in merged and not rotors:
             raise _err(f"keyword {k!r} applies to dynamics='rotors' only")
     vehicle = None
@@ -437,9 +447,10 @@ def make_env_params(residual: bool, kwargs: dict | None = None, *, max_episode_s
         if not isinstance(nominal, QuadrotorParams):
             raise _err("nominal must be a QuadrotorParams")
         try:
-            # the expert's model of the motors: the fastest tau_m of the range (its rotor-speed
-            # feedback is then never too strong for the plant's; see docs/ENVIRONMENTS.md)
-            vehicle = make_vehicle(vname, motor_tau[0], _finite("thrust_to_weight", g(
+            # the expert's model of the motors: by default the fastest tau_m of the range (its
+            # rotor-speed feedback is then never too strong for the plant's; docs/ENVIRONMENTS.md)
+            expert_tau = _finite("expert_motor_tau", g("expert_motor_tau", motor_tau[0]), nonneg=True)
+            vehicle = make_vehicle(vname, expert_tau, _finite("thrust_to_weight", g(
                 "thrust_to_weight", DEFAULT_THRUST_TO_WEIGHT)), body=nominal)
         except ValueError as exc:
             raise _err(str(exc)) from None
@@ -527,6 +538,7 @@ def make_env_params(residual: bool, kwargs: dict | None = None, *, max_episode_s
         dynamics=dynamics,
         vehicle=vehicle,
         motor_tau=motor_tau,
+        delay_compensation=_flag("delay_compensation", g("delay_compensation", False)),
         kwargs=merged,
     )
 
@@ -577,6 +589,7 @@ class EnvConfig(NamedTuple):
     rotors: bool                #: the rotor plant (16 states; rotor commands)
     tracked: np.ndarray         #: (6,) 1 for the channels whose error counts (rotors: not phi, theta)
     rotor_hover: float          #: rotors: the nominal hover speed (observation scale) [rad/s]
+    predict: bool               #: rotors: delay compensation of the expert (kernels._expert_input)
     ref_tables: np.ndarray      #: (R, horizon + 1, 18) [Gamma_d, Gamma_d', Gamma_d''] at t = k dt
     dist_table: np.ndarray      #: (horizon, substeps, 3, 6) shared disturbance (or a (1, ...) dummy)
 
@@ -616,7 +629,8 @@ def build_config(params: EnvParams) -> EnvConfig:
         noise_std=arr(params.sensor_noise), smoothness_scale=arr(params.smoothness_scale),
         expert_obs_offset=arr(params.expert_obs_offset), expert_obs_scale=arr(params.expert_obs_scale),
         ref_accel_scale=float(REF_ACCEL_OBS_SCALE), rotors=bool(params.rotors), tracked=tracked,
-        rotor_hover=float(params.vehicle.hover_speed) if params.rotors else 1.0, ref_tables=ref_tables,
+        rotor_hover=float(params.vehicle.hover_speed) if params.rotors else 1.0,
+        predict=bool(params.delay_compensation), ref_tables=ref_tables,
         dist_table=np.ascontiguousarray(dist_tab))
 
 

@@ -121,6 +121,11 @@ class EnvScratch(NamedTuple):
     e_pos: np.ndarray       #: (N,) squared clipped position error
     e_att: np.ndarray       #: (N,) squared clipped attitude error
     e_vel: np.ndarray       #: (N,) squared clipped rate error
+    predicted: np.ndarray   #: (n_state, N) rotors, delay compensation: the state the expert acts on
+    pred_held: np.ndarray   #: the predictor's plant scratch: held values, RK4 work, zero disturbance
+    pred_work: RK4Work
+    pred_command: np.ndarray
+    pred_zero: np.ndarray
 
 
 class NoExpert(NamedTuple):
@@ -525,12 +530,13 @@ def _expert_lanes(cp, pn, cfg, lanes, est, est_saved, reset, active, scr, lo, hi
 
 
 @jit
-def _fill_reference(cfg, lanes, scr, lo, hi):
-    """scr.reference of every drone: its reference at the current step k and the next-sample rows at k + 1."""
+def _fill_reference(cfg, lanes, scr, lo, hi, ahead=0):
+    """scr.reference of every drone: its reference at step k + ``ahead`` (k its current step) and
+    the next-sample rows one step later (both clipped to the table)."""
     last = cfg.ref_tables.shape[1] - 1
     for b in range(lo, hi):
         r = lanes.reference[b]
-        k = lanes.step[b]
+        k = min(lanes.step[b] + ahead, last)
         for j in range(18):
             scr.reference[j, b] = cfg.ref_tables[r, k, j]
         k_next = min(k + 1, last)  # (at the truncation step the command is never applied)
@@ -539,19 +545,65 @@ def _fill_reference(cfg, lanes, scr, lo, hi):
 
 
 @jit
+def _expert_input(pn, cfg, lanes, scr, lo, hi):
+    """The state the rotor expert acts on, and the reference rows it tracks (into scr.reference).
+
+    Without ``delay_compensation``: the measurement and the reference at t_k. With it (and an
+    action delay D > 0): the command computed now reaches the plant at t_{k+D}, so the expert
+    acts on the state predicted there, by integrating its nominal rotor model (``pn``: the
+    nominal body, the fastest tau_m, no disturbance) from the measurement over the D periods
+    with the commands already in flight (the delay buffer), and tracks the reference at k + D:
+    a Smith predictor. In the first D steps, whose commands are not all known yet, it acts on
+    the measurement. Returns the state lanes to use.
+    """
+    delay = cfg.delay
+    if not cfg.predict or delay == 0:
+        _fill_reference(cfg, lanes, scr, lo, hi)
+        return lanes.meas
+    _fill_reference(cfg, lanes, scr, lo, hi, delay)
+    X = scr.predicted
+    for j in range(X.shape[0]):
+        for b in range(lo, hi):
+            X[j, b] = lanes.meas[j, b]
+    for i in range(delay):
+        for j in range(6):
+            for b in range(lo, hi):
+                k = lanes.step[b]
+                # the command applied over [t_{k+i}, t_{k+i+1}] was issued at step k + i - D
+                scr.pred_command[j, b] = lanes.delay_buffer[(k + i - delay) % (delay + 1), j, b] if k >= delay else 0.0
+        advance(pn, X, scr.pred_command, scr.pred_held, LaneDisturbance(scr.pred_zero), cfg.n_sub, cfg.h,
+                scr.pred_work, lo, hi)
+    for j in range(X.shape[0]):
+        for b in range(lo, hi):
+            if lanes.step[b] < delay:  # not all commands in flight are known: no prediction
+                X[j, b] = lanes.meas[j, b]
+    if delay > 0:
+        for b in range(lo, hi):
+            if lanes.step[b] < delay:
+                r = lanes.reference[b]
+                k = lanes.step[b]
+                last = cfg.ref_tables.shape[1] - 1
+                for j in range(18):
+                    scr.reference[j, b] = cfg.ref_tables[r, k, j]
+                for j in range(12):
+                    scr.reference[REF_NEXT + j, b] = cfg.ref_tables[r, min(k + 1, last), j]
+    return X
+
+
+@jit
 def _rotor_expert_observe(cp, pn, cfg, lanes, est, est_saved, reset, active, scr, lo, hi):
     """Phase 3 on the rotor plant: the expert's virtual accelerations at the new measurement
     without a residual (``est.virtual``, :data:`controllers.cascade.RESIDUAL_DOC`), for the
     observation. A dry run: the expert's state is put back afterwards, and phase 1 of the
     next step runs it for real, with the residual."""
-    _fill_reference(cfg, lanes, scr, lo, hi)
+    X = _expert_input(pn, cfg, lanes, scr, lo, hi)
     for b in range(lo, hi):
         if reset[b]:
             zero_lanes(est, b, b + 1)
         copy_lane(est_saved, est, b)
         for j in range(6):
             est.residual[j, b] = 0.0
-    control_lanes(cp, pn, lanes.meas, scr.reference, est, cfg.dt, scr.expert_u, scr.sliding, scr.singular,
+    control_lanes(cp, pn.body, X, scr.reference, est, cfg.dt, scr.expert_u, scr.sliding, scr.singular,
                   scr.terms, lo, hi)
     for b in range(lo, hi):
         if (reset[b] or active[b]) and not scr.bad[b]:
@@ -569,14 +621,15 @@ def _rotor_expert_observe(cp, pn, cfg, lanes, est, est_saved, reset, active, scr
 def _rotor_expert_command(cp, pn, cfg, lanes, est, est_saved, out, reset, active, scr, lo, hi):
     """Phase 1 of the residual env on the rotor plant: the expert at the measurement of t_k with
     the residual ``out.residual`` added to its virtual accelerations; its rotor commands (and
-    saturation flag) are the command of the period. Drones that do not step keep their state."""
-    _fill_reference(cfg, lanes, scr, lo, hi)
+    saturation flag) are the command of the period. Drones that do not step keep their state.
+    (With ``delay_compensation`` it acts on the predicted state, :func:`_expert_input`.)"""
+    X = _expert_input(pn, cfg, lanes, scr, lo, hi)
     for b in range(lo, hi):
         copy_lane(est_saved, est, b)
         stepped = _stepped(reset, active, b)
         for j in range(6):
             est.residual[j, b] = out.residual[j, b] if stepped else 0.0
-    control_lanes(cp, pn, lanes.meas, scr.reference, est, cfg.dt, scr.expert_u, scr.sliding, scr.singular,
+    control_lanes(cp, pn.body, X, scr.reference, est, cfg.dt, scr.expert_u, scr.sliding, scr.singular,
                   scr.terms, lo, hi)
     for b in range(lo, hi):
         if not _stepped(reset, active, b):

@@ -80,10 +80,14 @@ ROTOR_RESIDUAL_BENCHMARK = {
     "initial_state": "random",
     "initial_spread": (0.1, 0.05, 0.05, 0.05),
     "expert": "arptnsmc",
-    # The cascade ARPTNSMC, implicit, with slower laws than the rotor simulator's (inner T_p = 2,
-    # eps_1 = 0.01; outer T_p = 10, eps_1 = 0.05), which diverge more often here at 100 Hz. What
-    # either does here: docs/RESIDUAL_RL.md (scripts/rotor_benchmark_statistics.py).
-    "expert_kwargs": {"discretization": "implicit", "tp": 20.0, "eps1": 0.05, "outer": {"tp": 40.0, "eps1": 0.1}},
+    # The cascade ARPTNSMC, implicit, with slower laws and command filter than the rotor
+    # simulator's (inner T_p = 2, eps_1 = 0.01; outer T_p = 10, eps_1 = 0.05; w_f = 35 rad/s), and
+    # acting on the state predicted one period ahead (the action delay): without these it
+    # diverges in nearly every episode. docs/RESIDUAL_RL.md has the measurements
+    # (scripts/rotor_benchmark_statistics.py).
+    "expert_kwargs": {"discretization": "implicit", "tp": 10.0, "eps1": 0.05, "outer": {"tp": 40.0, "eps1": 0.1},
+                      "filter_frequency": 20.0},
+    "delay_compensation": True,
 }
 
 PRESETS: dict[str, dict] = {
@@ -92,7 +96,7 @@ PRESETS: dict[str, dict] = {
 }
 #: Keywords of a preset that only the residual environment takes (QuadTracking-v0 with a
 #: preset drops them, so pure RL flies the same scenario).
-RESIDUAL_ONLY = ("expert", "expert_kwargs", "residual_scale", "expert_obs_scale")
+RESIDUAL_ONLY = ("expert", "expert_kwargs", "residual_scale", "expert_obs_scale", "delay_compensation")
 
 
 def preset_names() -> list[str]:

@@ -35,6 +35,7 @@ _IDS = {
     "QuadTracking-v0": (QuadTrackingVectorEnv, {}),
     "QuadTrackingResidual-v0": (QuadTrackingResidualVectorEnv, {}),
     "QuadResidualBenchmark-v0": (QuadTrackingResidualVectorEnv, {"preset": "residual-benchmark"}),
+    "QuadRotorResidualBenchmark-v0": (QuadTrackingResidualVectorEnv, {"preset": "rotor-residual-benchmark"}),
 }
 REGISTERED_MAX_EPISODE_STEPS = 1000
 

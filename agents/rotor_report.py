@@ -1,0 +1,124 @@
+"""The rotor benchmark's multi-seed results: data, verdicts and the doc block that quotes them.
+
+``python scripts/rotor_benchmark_report.py SWEEP_RESIDUAL SWEEP_PURE`` evaluates every trial of
+the two ``quadtrack sweep`` folders (the residual on ``QuadRotorResidualBenchmark-v0``, pure RL on
+``QuadTracking-v0`` with the same preset) on held-out episodes with the baselines
+(:func:`agents.evaluate.evaluate_models`), and writes ``docs/data/rotor_benchmark_evaluation.json``
+(the evaluation, the two sweeps' ``summary.json`` trials and the command) and the learning-curve
+figure. :func:`markdown` renders the block ``rotor-benchmark-results`` of docs/RESIDUAL_RL.md,
+with the issue's targets judged from the numbers (:func:`verdicts`).
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent.parent
+DATA = ROOT / "docs" / "data" / "rotor_benchmark_evaluation.json"
+FIGURE = ROOT / "docs" / "figures" / "rotor_learning_curves.png"
+
+#: The issue's targets (rotor-level residual RL, "How it will be judged").
+RMSE_TARGET = -0.25          #: mean relative change of the tail RMSE against the expert, at most
+RMSE_CI_UPPER = -0.10        #: the upper end of its 95 % interval, at most
+CHATTERING_LIMIT = 0.05      #: relative change of the chattering, at most
+MAX_STEPS = 300_000          #: training budget per seed
+MAX_WALL = 45 * 60           #: seconds per seed
+
+
+def verdicts(data: dict) -> list[tuple[str, str, str]]:
+    """``(target, measured, "met" | "not met")`` for each judged target."""
+    ev = data["evaluation"]
+    pol = ev["policies"]
+    rc = ev.get("relative_change", {})
+    out = []
+    r = rc.get("rmse", {})
+    ok = r.get("mean") is not None and r["mean"] <= RMSE_TARGET and r["ci95"] and r["ci95"][1] <= RMSE_CI_UPPER
+    out.append((f"tail RMSE vs expert <= {RMSE_TARGET:+.0%}, CI upper <= {RMSE_CI_UPPER:+.0%}",
+                _rel(r), "met" if ok else "not met"))
+    res_div, exp_div = pol["residual"]["diverged_share"], pol["expert"]["diverged_share"]
+    out.append(("no more diverged episodes than the expert", f"{res_div:.1%} vs {exp_div:.1%}",
+                "met" if res_div <= exp_div else "not met"))
+    c = rc.get("chattering", {})
+    out.append((f"chattering not worse by more than {CHATTERING_LIMIT:.0%}", _rel(c),
+                "met" if c.get("mean") is not None and c["mean"] <= CHATTERING_LIMIT else "not met"))
+    for name in ("lowpass", "geometric"):
+        rr = ev.get("relative_change_to", {}).get(name, {}).get("rmse", {})
+        out.append((f"RMSE below the {name} baseline's (paired, episodes both fly)", _rel(rr),
+                    "met" if rr.get("mean") is not None and rr["mean"] < 0 else "not met"))
+    for sweep in ("residual_sweep", "pure_sweep"):
+        trials = data.get(sweep, [])
+        steps = max((t.get("timesteps") or 0 for t in trials), default=0)
+        wall = max((t.get("wall_seconds") or 0 for t in trials), default=0)
+        out.append((f"{sweep.split('_')[0]} budget <= {MAX_STEPS:,} steps and <= 45 min per seed",
+                    f"{steps:,} steps, at most {wall / 60:.1f} min", "met" if steps <= MAX_STEPS and wall <= MAX_WALL
+                    else "not met"))
+    return out
+
+
+def _rel(d: dict) -> str:
+    if not d or d.get("mean") is None:
+        return "n/a"
+    lo, hi = d["ci95"] or (None, None)
+    return f"{d['mean']:+.1%} [{lo:+.1%}, {hi:+.1%}] ({d.get('pairs', '?')} pairs)"
+
+
+def _stat(s: dict) -> str:
+    return "–" if s["mean"] is None else f"{s['mean']:.4g} ± {s['std']:.2g}"
+
+
+def markdown() -> str:
+    """The block ``rotor-benchmark-results`` (from :data:`DATA`)."""
+    data = json.loads(DATA.read_text())
+    ev = data["evaluation"]
+    seeds = len(ev.get("per_seed", []))
+    lines = [f"{ev['episodes']} held-out episodes (seeds from 1,000,000), residual and pure RL over "
+             f"{seeds} and {len(ev.get('pure_rl_per_seed', []))} training seeds; mean ± std over the episodes "
+             "that did not diverge (pooled over seeds x episodes for the learned policies).", "",
+             "| policy | tail RMSE [m] | max error [m] | chattering [rad/s²] | diverged |", "|---|---|---|---|---|"]
+    lowpass_alpha = ev.get("lowpass", {}).get("alpha", "?")
+    labels = {"expert": "expert (cascade ARPTNSMC, implicit, delay compensation)",
+              "residual": "expert + residual (SAC)", "pure_rl": "pure RL (SAC on QuadTracking-v0)",
+              "geometric": "geometric (Lee 2010)",
+              "lowpass": f"expert + low-pass residual (alpha {lowpass_alpha}, tuned on training seeds)"}
+    for name, s in ev["policies"].items():
+        lines.append(f"| {labels.get(name, name)} | {_stat(s['rmse'])} | {_stat(s['max_error'])} | "
+                     f"{_stat(s['chattering'])} | {s['diverged_share']:.0%} |")
+    lines += ["", "Relative change of the residual per episode pair (residual / other − 1; 95 % bootstrap "
+              "interval over training seeds and episodes):", "",
+              "| against | tail RMSE | chattering | max error |", "|---|---|---|---|"]
+    rows = [("expert", ev.get("relative_change", {}))] + list(ev.get("relative_change_to", {}).items())
+    for name, rc in rows:
+        lines.append(f"| {name} | {_rel(rc.get('rmse'))} | {_rel(rc.get('chattering'))} | "
+                     f"{_rel(rc.get('max_error'))} |")
+    lines += ["", "Per training seed (residual / expert − 1 of the tail RMSE):", "",
+              "| seed | residual RMSE | relative change | diverged |", "|---|---|---|---|"]
+    for row in ev.get("per_seed", []):
+        lines.append(f"| {row['seed']} | {_stat(row['residual']['rmse'])} | {_rel(row['relative_change']['rmse'])} "
+                     f"| {row['residual']['diverged_share']:.0%} |")
+    lines += ["", _summary_sentence(ev)]
+    lines += ["", "| target | measured | verdict |", "|---|---|---|"]
+    lines += [f"| {t} | {m} | **{v}** |" for t, m, v in verdicts(data)]
+    lines += ["", f"(`{data['command']}`; learning curves: docs/figures/{FIGURE.name}.)"]
+    return "\n".join(lines) + "\n"
+
+
+def _summary_sentence(ev: dict) -> str:
+    """What the numbers say, in words (computed, so it cannot disagree with the table)."""
+    rc = ev.get("relative_change", {}).get("rmse", {})
+    pol = ev["policies"]
+    parts = []
+    if rc.get("mean") is not None:
+        word = "lower" if rc["mean"] < 0 else "higher"
+        parts.append(f"Pooled over the seeds, the residual's tail RMSE is {abs(rc['mean']):.0%} {word} than the "
+                     f"expert's on the episodes both fly")
+    parts.append(f"it diverges in {pol['residual']['diverged_share']:.0%} of the episodes against the expert's "
+                 f"{pol['expert']['diverged_share']:.0%}")
+    unchanged = [r["seed"] for r in ev.get("per_seed", [])
+                 if r["relative_change"]["rmse"].get("std") == 0.0 and r["relative_change"]["rmse"]["mean"] == 0.0]
+    text = "; ".join(parts) + "."
+    if unchanged:
+        text += (f" {len(unchanged)} of {len(ev['per_seed'])} seeds ({', '.join(map(str, unchanged))}) never beat "
+                 "the untrained zero residual in their evaluations during training, so their selected model is "
+                 "that start: the expert itself.")
+    return text

@@ -1,0 +1,121 @@
+"""Multi-seed evaluation (relative_change, per_seed), the hand-written baselines and the rotor
+benchmark's verdicts."""
+
+from __future__ import annotations
+
+import copy
+from types import SimpleNamespace
+
+import numpy as np
+import pytest
+
+from agents.baselines import lowpass_factory
+from agents.evaluate import TrainedModel, evaluate_models, format_table
+from agents.rotor_report import verdicts
+
+ENV = "QuadRotorResidualBenchmark-v0"
+SHORT = {"duration": 1.0}
+
+
+class ConstantModel:
+    """An SB3-like model whose deterministic action is a constant."""
+
+    def __init__(self, value, width=49):
+        self.value = np.asarray(value, dtype=np.float32)
+        self.observation_space = SimpleNamespace(shape=(width,))
+
+    def predict(self, obs, deterministic=True):
+        return np.broadcast_to(self.value, (len(obs), self.value.size)).copy(), None
+
+
+def test_zero_residual_models_change_nothing_and_every_key_is_there():
+    models = [TrainedModel(ConstantModel(np.zeros(6)), None, s, f"m{s}") for s in (0, 100)]
+    res = evaluate_models(ENV, SHORT, models, episodes=4, seed=1_000_000, baselines=("lowpass", "geometric"),
+                          lowpass_alpha=1.0)
+    assert set(res) >= {"episodes", "policies", "relative_change", "relative_change_to", "per_seed", "lowpass"}
+    assert [r["seed"] for r in res["per_seed"]] == [0, 100]
+    for key in ("rmse", "chattering", "max_error"):
+        rc = res["relative_change"][key]
+        assert rc["mean"] == 0.0 and rc["ci95"] == [0.0, 0.0] and rc["pairs"] == 2 * 4 - 2 * _diverged(res)
+        assert res["relative_change_to"]["lowpass"][key]["mean"] == 0.0  # alpha = 1 is the expert
+    assert res["policies"]["residual"]["rmse"]["mean"] == pytest.approx(res["policies"]["expert"]["rmse"]["mean"])
+    assert "aggregate" in res["policies"]["residual"] and "iqm" in res["policies"]["residual"]["aggregate"]["rmse"]
+    assert "residual / expert - 1" in format_table(res)
+
+
+def _diverged(res):
+    return int(round(res["policies"]["expert"]["diverged_share"] * res["episodes"]))
+
+
+def test_a_harmful_residual_shows_a_positive_relative_change():
+    models = [TrainedModel(ConstantModel([0.0, 0.0, 1.0, 0, 0, 0]), None, 0, "up")]
+    res = evaluate_models(ENV, {"duration": 2.0, "residual_scale": 10.0}, models, episodes=3, seed=1_000_000)
+    rc = res["relative_change"]["rmse"]
+    assert rc["mean"] > 0.5 and rc["ci95"][0] > 0.0  # pushing up at 10 m/s^2 all the time: much worse
+
+
+def test_lowpass_filters_the_expert_command():
+    import gymnasium as gym
+
+    import quad_env  # noqa: F401
+
+    env = gym.make_vec(ENV, num_envs=2, vectorization_mode="vector_entry_point", **SHORT)
+    obs, _ = env.reset(seed=3)
+    policy = lowpass_factory(0.5)(env)
+    scale = env.unwrapped.batch.config.action_scale
+    first = policy(obs)
+    np.testing.assert_array_equal(first, 0.0)  # y_0 = e_0
+    e0 = env.unwrapped.batch.lanes.expert_acc.T.copy()
+    obs, *_ = env.step(first)
+    e1 = env.unwrapped.batch.lanes.expert_acc.T.copy()
+    a = policy(obs)
+    expected = np.clip((0.5 * e0 + 0.5 * e1 - e1) / scale, -1, 1)  # every channel has authority here
+    np.testing.assert_allclose(a, expected, rtol=1e-6, atol=1e-7)
+    assert np.any(a != 0.0)
+    env.close()
+    env = gym.make_vec(ENV, num_envs=1, vectorization_mode="vector_entry_point", residual_scale=[3, 3, 3, 0, 0, 0],
+                       **SHORT)
+    obs, _ = env.reset(seed=3)
+    policy = lowpass_factory(0.5)(env)
+    policy(obs)
+    obs, *_ = env.step(np.zeros((1, 6)))
+    np.testing.assert_array_equal(policy(obs)[:, 3:], 0.0)  # no authority: untouched
+    env.close()
+
+
+def _data(rmse_mean, ci, res_div=0.0, exp_div=0.0, chat=0.0, lowpass=-0.1, geometric=-0.1, wall=600):
+    rel = {"mean": rmse_mean, "ci95": ci, "pairs": 50}
+    return {"evaluation": {
+        "policies": {"expert": {"diverged_share": exp_div}, "residual": {"diverged_share": res_div}},
+        "relative_change": {"rmse": rel, "chattering": {"mean": chat, "ci95": [chat, chat], "pairs": 50}},
+        "relative_change_to": {"lowpass": {"rmse": {"mean": lowpass, "ci95": [lowpass, lowpass]}},
+                               "geometric": {"rmse": {"mean": geometric, "ci95": [geometric, geometric]}}}},
+        "residual_sweep": [{"timesteps": 40000, "wall_seconds": wall}],
+        "pure_sweep": [{"timesteps": 40000, "wall_seconds": wall}]}
+
+
+def test_verdicts_can_come_out_either_way():
+    good = {t: v for t, _, v in verdicts(_data(-0.3, [-0.35, -0.2]))}
+    assert set(good.values()) == {"met"}
+    bad = verdicts(_data(-0.3, [-0.4, -0.05], res_div=0.1, chat=0.2, lowpass=0.1, geometric=0.3, wall=3000))
+    assert [v for _, _, v in bad] == ["not met"] * 7
+    d = _data(-0.2, [-0.3, -0.15])
+    assert verdicts(d)[0][2] == "not met"  # -20 % misses -25 %
+    d2 = copy.deepcopy(d)
+    d2["evaluation"]["relative_change"]["rmse"]["mean"] = None
+    assert verdicts(d2)[0][2] == "not met"
+
+
+def test_pretrained_rotor_policies_are_the_five_seeds(capsys):
+    import json
+
+    from quad_env.cli import main
+
+    code = main(["evaluate", "--pretrained", "rotor", "--episodes", "2", "--json", "--env-kwargs", "duration=1.0"])
+    assert code == 0
+    result = json.loads(capsys.readouterr().out)
+    assert [r["seed"] for r in result["per_seed"]] == [0, 100, 200, 300, 400]
+    assert set(result["relative_change"]) == {"rmse", "chattering", "max_error"}
+    with pytest.raises(SystemExit) as exc:  # argparse's choices: usage line and status 2
+        main(["evaluate", "--pretrained", "moon"])
+    assert exc.value.code == 2
