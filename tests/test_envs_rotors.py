@@ -33,7 +33,7 @@ def make(env_id, **kwargs):
 
 
 @pytest.mark.parametrize("env_id, knobs", [
-    ("QuadTrackingResidual-v0", dict(dynamics="rotors")),
+    ("QuadTrackingResidual-v0", dict(dynamics="rotors", expert_kwargs={"discretization": "implicit"})),
     ("QuadTracking-v0", dict(dynamics="rotors")),
     ("QuadRotorResidualBenchmark-v0", dict(drag_scale=(0.7, 1.3), duration=0.5)),
     ("QuadTracking-v0", TRACKING_KNOBS),
@@ -168,7 +168,8 @@ def test_residual_enters_the_virtual_accelerations():
 
 
 def test_observation_holds_rotor_speeds_and_expert_virtual_accelerations():
-    env = make("QuadTrackingResidual-v0", dynamics="rotors", motor_tau=0.05)
+    env = make("QuadTrackingResidual-v0", dynamics="rotors", motor_tau=0.05,
+               expert_kwargs={"discretization": "implicit"})  # (the benchmark's kernel: one compilation less)
     obs, _ = env.reset(seed=0)
     u = env.unwrapped
     hover = u.params.vehicle.hover_speed
