@@ -631,7 +631,9 @@ def build_config(params: EnvParams) -> EnvConfig:
         ref_accel_scale=float(REF_ACCEL_OBS_SCALE), rotors=bool(params.rotors), tracked=tracked,
         rotor_hover=float(params.vehicle.hover_speed) if params.rotors else 1.0,
         predict=bool(params.delay_compensation), ref_tables=ref_tables,
-        dist_table=np.ascontiguousarray(dist_tab))
+        # a writable copy always: the shared table of quad_env.simulator is read-only, the random
+        # family's dummy is not, and numba would compile the kernels once for each
+        dist_table=np.array(dist_tab, dtype=np.float64, order="C", copy=True))
 
 
 def paper_initial_states(params: EnvParams) -> np.ndarray:
