@@ -290,6 +290,18 @@ def _reset_lane(cfg, lanes, out, b):
     out.reward[b] = 0.0
 
 
+@per_drone
+def _count_action(lanes, scr, j, b, a, acmd, smoothness):
+    """The reward's effort and smoothness terms of channel j of drone b (action a, commanded
+    acceleration or normalised command acmd), and the previous-action bookkeeping."""
+    if lanes.step[b] > 0:
+        dsm = _clip((acmd - lanes.acc_prev[j, b]) / smoothness, SMOOTH_CLIP)
+        scr.smooth[b] += dsm * dsm
+    scr.effort[b] += a * a
+    lanes.acc_prev[j, b] = acmd
+    lanes.action_prev[j, b] = a
+
+
 @jit
 def _commands(cfg, pn, lanes, action, out, scr, reset, active, lo, hi):
     """Phase 1 of the stepped drones: commanded acceleration (expert + residual, or the agent's),
@@ -320,12 +332,7 @@ def _commands(cfg, pn, lanes, action, out, scr, reset, active, lo, hi):
                 acmd = offset + res
                 u = acmd / gj
             out.residual[j, b] = res
-            if lanes.step[b] > 0:
-                dsm = _clip((acmd - lanes.acc_prev[j, b]) / smoothness, SMOOTH_CLIP)
-                scr.smooth[b] += dsm * dsm
-            scr.effort[b] += a * a
-            lanes.acc_prev[j, b] = acmd
-            lanes.action_prev[j, b] = a
+            _count_action(lanes, scr, j, b, a, acmd, smoothness)
             scr.command[j, b] = u
 
 
@@ -357,12 +364,7 @@ def _rotor_commands(cfg, lanes, action, out, scr, reset, active, lo, hi):
                 acmd = a
                 out.residual[j, b] = 0.0
                 scr.command[j, b] = offset + res
-            if lanes.step[b] > 0:
-                dsm = _clip((acmd - lanes.acc_prev[j, b]) / smoothness, SMOOTH_CLIP)
-                scr.smooth[b] += dsm * dsm
-            scr.effort[b] += a * a
-            lanes.acc_prev[j, b] = acmd
-            lanes.action_prev[j, b] = a
+            _count_action(lanes, scr, j, b, a, acmd, smoothness)
     if not cfg.residual:
         for j in range(cfg.action_scale.shape[0], 6):
             for b in range(*lane_range(lo, hi)):
