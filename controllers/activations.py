@@ -28,8 +28,9 @@ from typing import NamedTuple
 
 import numba
 import numpy as np
+from numba.extending import overload
 
-from controllers.vecmath import fast_asin, fast_exp, fast_log
+from quad_env.vecmath import fast_asin, fast_exp, fast_log
 
 # Plain compiled functions with numpy's error model (no zero-division checks), so that the
 # loops calling them vectorise; LLVM inlines them there.
@@ -56,11 +57,19 @@ def smoothing_coefficients(alpha: float, beta: float, eps1: float) -> tuple[floa
     return iota1, iota2
 
 
+class SquarePower(NamedTuple):
+    """alpha = 2 (the paper's): |xi|^alpha is xi * xi, known to the kernels when they compile."""
+
+
+class GeneralPower(NamedTuple):
+    """Any other alpha: |xi|^alpha = exp(alpha log |xi|)."""
+
+
 class ActivationParams(NamedTuple):
     """Parameters of the activation functions (10)-(12), as the kernels read them.
 
     Build it with :func:`activation_params`, which checks the inputs and derives
-    ``lam``, ``iota1``, ``iota2``.
+    ``lam``, ``iota1``, ``iota2`` and ``alpha_form``.
     """
 
     tp: float       #: T_p, the predetermined parameter of (10), (12)
@@ -71,6 +80,10 @@ class ActivationParams(NamedTuple):
     lam: float      #: lambda below (10)
     iota1: float    #: iota_1 of (12)
     iota2: float    #: iota_2 of (12)
+    #: :class:`SquarePower` for alpha = 2, else :class:`GeneralPower`: the kernels are compiled
+    #: for the form, so that alpha = 2 costs a product rather than an exponential they would
+    #: evaluate and then discard (same values either way)
+    alpha_form: SquarePower | GeneralPower = GeneralPower()
 
 
 def activation_params(tp: float = 2.0, alpha: float = 2.0, beta: float = 0.2, mu: float = 16.0 / math.pi,
@@ -81,7 +94,8 @@ def activation_params(tp: float = 2.0, alpha: float = 2.0, beta: float = 0.2, mu
             raise ValueError(f"{label} must be a finite number > 0, got {value}")
     lam = predefined_time_constant(alpha, beta)
     iota1, iota2 = smoothing_coefficients(alpha, beta, eps1)
-    return ActivationParams(float(tp), float(alpha), float(beta), float(mu), float(eps1), lam, iota1, iota2)
+    form = SquarePower() if float(alpha) == 2.0 else GeneralPower()
+    return ActivationParams(float(tp), float(alpha), float(beta), float(mu), float(eps1), lam, iota1, iota2, form)
 
 
 # --------------------------------------------------------------------------------------
@@ -109,6 +123,33 @@ def abs_pows(a, alpha, beta):
             pb if (positive or beta == 2.0 or beta == 1.0) else 0.0)
 
 
+def activation_pows(a, act):
+    """(|a|^alpha, |a|^beta) of ``act`` for a >= 0: :func:`abs_pows`, with alpha = 2 resolved
+    when the kernel compiles (``act.alpha_form``)."""
+    return abs_pows(a, act.alpha, act.beta)
+
+
+@overload(activation_pows, jit_options={"cache": True, "nogil": True, "error_model": "numpy"})
+def _activation_pows(a, act):
+    form = act.types[act.fields.index("alpha_form")]
+    if getattr(form, "instance_class", None) is SquarePower:
+        return lambda a, act: abs_pows(a, 2.0, act.beta)
+    return lambda a, act: abs_pows(a, act.alpha, act.beta)
+
+
+def alpha_power_of_log(z, t, act):
+    """z^alpha given t = ln z: z z for alpha = 2 (resolved when compiled), else exp(alpha t)."""
+    return z * z if act.alpha == 2.0 else fast_exp(act.alpha * t)
+
+
+@overload(alpha_power_of_log, jit_options={"cache": True, "nogil": True, "error_model": "numpy"})
+def _alpha_power_of_log(z, t, act):
+    form = act.types[act.fields.index("alpha_form")]
+    if getattr(form, "instance_class", None) is SquarePower:
+        return lambda z, t, act: z * z
+    return lambda z, t, act: z * z if act.alpha == 2.0 else fast_exp(act.alpha * t)
+
+
 @jit
 def sign(x):
     return (1.0 if x > 0.0 else 0.0) - (1.0 if x < 0.0 else 0.0)
@@ -133,7 +174,7 @@ def p2_with_slope(xi, act):
     a = abs(xi)
     k = 2.0 * act.lam / act.tp
     if a > act.eps1:
-        pa, pb = abs_pows(a, act.alpha, act.beta)
+        pa, pb = activation_pows(a, act)
         return k * (pa + pb) * sign(xi), k * (act.alpha * pa + act.beta * pb) / a
     return k * (act.iota1 * xi + act.iota2 * xi * a), k * (act.iota1 + 2.0 * act.iota2 * a)
 
@@ -150,7 +191,7 @@ def p1_parts(xi, act):
     R = rho(xi) xi (module docstring)."""
     a = abs(xi)
     s = sign(xi)
-    pa, pb = abs_pows(a, act.alpha, act.beta)
+    pa, pb = activation_pows(a, act)
     return 4.0 * act.lam / act.tp * (pa + pb) * s, dynamic_gain(xi, act.mu) * xi, s
 
 

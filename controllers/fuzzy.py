@@ -31,7 +31,7 @@ import numba
 import numpy as np
 from numba.extending import overload
 
-from controllers.vecmath import fast_exp
+from quad_env.vecmath import fast_exp
 
 # Rule q (0-based) reads "chi_1 is CHI1_SET[q] and chi_2 is CHI2_SET[q]", in the paper's
 # order R1..R12: (PL,PL), (PL,PM), (PL,PS), (PM,PL), ..., (AZ,PS).
@@ -182,21 +182,25 @@ def _gauss(x, center, coefficient):
 
 
 @kernel
-def _rule_row(m2_pl, m2_pm, m2_ps, rules, q):
-    """Sums over chi_2's sets of one chi_1 row: (sum_j m2_j a_ij, sum_j m2_j b_ij)."""
-    a = m2_pl * rules[q] + m2_pm * rules[q + 2] + m2_ps * rules[q + 4]
-    b = m2_pl * rules[q + 1] + m2_pm * rules[q + 3] + m2_ps * rules[q + 5]
+def _rule_row(m2_pl, m2_pm, m2_ps, rules1, rules2, first, q):
+    """Sums over chi_2's sets of one chi_1 row of the rule base in force (``first``: rule
+    base 1): (sum_j m2_j a_ij, sum_j m2_j b_ij)."""
+    a = (m2_pl * (rules1[q] if first else rules2[q]) + m2_pm * (rules1[q + 2] if first else rules2[q + 2])
+         + m2_ps * (rules1[q + 4] if first else rules2[q + 4]))
+    b = (m2_pl * (rules1[q + 1] if first else rules2[q + 1]) + m2_pm * (rules1[q + 3] if first else rules2[q + 3])
+         + m2_ps * (rules1[q + 5] if first else rules2[q + 5]))
     return a, b
 
 
 @kernel
-def _rule_sums(m1_pl, m1_pm, m1_ps, m1_az, m2_pl, m2_pm, m2_ps, rules):
-    """sum_ij M_i M_j a_ij and sum_ij M_i M_j b_ij over the twelve rules of one base."""
+def _rule_sums(m1_pl, m1_pm, m1_ps, m1_az, m2_pl, m2_pm, m2_ps, rules1, rules2, first):
+    """sum_ij M_i M_j a_ij and sum_ij M_i M_j b_ij over the twelve rules of the base in force
+    (its consequents picked per lane before the sums: one sum, not one per base)."""
     # rows in the paper's order: chi_1 = PL (rules 1-3), PM (4-6), PS (7-9), AZ (10-12)
-    a_pl, b_pl = _rule_row(m2_pl, m2_pm, m2_ps, rules, 0)
-    a_pm, b_pm = _rule_row(m2_pl, m2_pm, m2_ps, rules, 6)
-    a_ps, b_ps = _rule_row(m2_pl, m2_pm, m2_ps, rules, 12)
-    a_az, b_az = _rule_row(m2_pl, m2_pm, m2_ps, rules, 18)
+    a_pl, b_pl = _rule_row(m2_pl, m2_pm, m2_ps, rules1, rules2, first, 0)
+    a_pm, b_pm = _rule_row(m2_pl, m2_pm, m2_ps, rules1, rules2, first, 6)
+    a_ps, b_ps = _rule_row(m2_pl, m2_pm, m2_ps, rules1, rules2, first, 12)
+    a_az, b_az = _rule_row(m2_pl, m2_pm, m2_ps, rules1, rules2, first, 18)
     return (m1_pl * a_pl + m1_pm * a_pm + m1_ps * a_ps + m1_az * a_az,
             m1_pl * b_pl + m1_pm * b_pm + m1_ps * b_ps + m1_az * b_az)
 
@@ -241,18 +245,16 @@ def fuzzy_gain_scalar(xi, xi_dot, table):
     """varrho(chi_1 = |xi|, chi_2 = |xi'|) of the TSFLS, for one channel (``table``: FuzzyTable).
 
     The product weights w_ij = M_i(chi_1) M_j(chi_2) make the wtaver denominator separable,
-    sum_ij w_ij = (sum_i M_i)(sum_j M_j). Written without data-dependent branches (both
-    rule bases are summed, then selected) so that a loop over drones vectorises.
+    sum_ij w_ij = (sum_i M_i)(sum_j M_j). Written without data-dependent branches (the
+    consequents of the rule base in force are selected per lane, then summed once) so that
+    a loop over drones vectorises.
     """
     chi1 = abs(xi)
     chi2 = abs(xi_dot)
     m1_az, m1_ps, m1_pm, m1_pl = memberships(table.chi1_sets, min(chi1, table.chi1_max))
     m2_ps, m2_pm, m2_pl = memberships(table.chi2_sets, min(chi2, table.chi2_max))
-    a1, b1 = _rule_sums(m1_pl, m1_pm, m1_ps, m1_az, m2_pl, m2_pm, m2_ps, table.rules1)
-    a2, b2 = _rule_sums(m1_pl, m1_pm, m1_ps, m1_az, m2_pl, m2_pm, m2_ps, table.rules2)
     first = xi * xi_dot >= 0.0
-    num_a = a1 if first else a2
-    num_b = b1 if first else b2
+    num_a, num_b = _rule_sums(m1_pl, m1_pm, m1_ps, m1_az, m2_pl, m2_pm, m2_ps, table.rules1, table.rules2, first)
     den = (m1_pl + m1_pm + m1_ps + m1_az) * (m2_pl + m2_pm + m2_ps)
     # every weight underflowed (memberships too narrow for the input): equal weights
     fallback = den < 1e-300

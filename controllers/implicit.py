@@ -142,9 +142,9 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
-from controllers.activations import abs_pows, sign
-from controllers.vecmath import fast_asin, fast_exp, fast_log
+from controllers.activations import activation_pows, alpha_power_of_log, sign
 from quad_env.lanes import lane_range
+from quad_env.vecmath import fast_asin, fast_exp, fast_log
 
 inline = numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
 jit = numba.njit(cache=True, nogil=True, error_model="numpy")
@@ -241,7 +241,7 @@ def _rho_terms(z, mu):
 def _p1_log_step(t, lr, t_lo, t_hi, c, act):
     """A Halley step on L(t) = ln F(e^t) - ln r (Newton where Halley's denominator is small)."""
     z = fast_exp(t)
-    ta = c.hk * (z * z if act.alpha == 2.0 else fast_exp(act.alpha * t))
+    ta = c.hk * alpha_power_of_log(z, t, act)
     tb = c.hk * fast_exp(act.beta * t)
     rho, g, gp = _rho_terms(z, act.mu)
     tr = c.h * rho * z
@@ -256,7 +256,7 @@ def _p1_log_step(t, lr, t_lo, t_hi, c, act):
 def _p1_polish(z, rs, c, act):
     """A Halley step on F(z) - r in z (relative form: z F' and z^2 F'' are O(r))."""
     zs = z if z > 0.0 else 1.0
-    pa, pb = abs_pows(zs, act.alpha, act.beta)
+    pa, pb = activation_pows(zs, act)
     ta = c.hk * pa
     tb = c.hk * pb
     rho, g, gp = _rho_terms(zs, act.mu)
@@ -408,7 +408,7 @@ def _p2_bracket(rhs, c, act):
 @inline
 def _p2_polish(z, ao, c, act):
     """A Halley step on z + hh (z^alpha + z^beta) - ao in z (relative form)."""
-    pa, pb = abs_pows(z, act.alpha, act.beta)
+    pa, pb = activation_pows(z, act)
     ta = c.hk * pa
     tb = c.hk * pb
     fz = (z + ta + tb) - ao

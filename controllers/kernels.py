@@ -23,7 +23,6 @@ loop (no run-time branch, and only the controllers a loop is used with get compi
 
 from __future__ import annotations
 
-import math
 from collections.abc import Callable
 from typing import NamedTuple
 
@@ -33,6 +32,7 @@ from numba.extending import overload
 
 from quad_env.lanes import lane_range
 from quad_env.model import SINGULAR_TOLERANCE, drift_lane, input_gain_lane
+from quad_env.vecmath import cos_product_lanes
 
 jit = numba.njit(cache=True, nogil=True, error_model="numpy")
 
@@ -156,8 +156,7 @@ def model_terms(n: int) -> ControlScratch:
 def nominal_terms(pn, X, omega_bar, terms, singular, with_gain, lo, hi):
     """tilt, Q(Gamma_2) (with the previous command's Omega_bar) and, if ``with_gain``, G(Gamma_1)
     of the nominal model at X, and the singular flags, for drones lo..hi."""
-    for b in range(*lane_range(lo, hi)):  # libm cos: this loop stays scalar
-        terms.tilt[b] = math.cos(X[3, b]) * math.cos(X[4, b])
+    cos_product_lanes(X[3], X[4], terms.tilt, lo, hi)
     for b in range(*lane_range(lo, hi)):
         tilt = terms.tilt[b]
         singular[b] = abs(tilt) < SINGULAR_TOLERANCE

@@ -44,6 +44,7 @@ from quad_env.lanes import lane, lane_range
 from quad_env.params import PAPER_PARAMS, PlantParams, QuadrotorParams
 from quad_env.plant import PlantSpec, SharedDisturbance, disturbance_value, register_plant, rk4_work
 from quad_env.plant import rk4_step as rk4_lanes
+from quad_env.vecmath import cos_product, cos_product_lanes
 
 SINGULAR_TOLERANCE = 1e-6
 """|cos(phi) cos(theta)| below which G(Gamma_1) is treated as singular."""
@@ -133,8 +134,7 @@ def paper_hold(p, U, held, lo, hi):
 @jit
 def paper_derivative(p, X, U, held, dsrc, q, stage, out, lo, hi):
     """Right-hand side of (5), d/dt [Gamma_1; Gamma_2] = [Gamma_2; Q + G u + delta], lanes lo..hi."""
-    for b in range(*lane_range(lo, hi)):  # cos(phi) cos(theta) first, in out[0] (this loop stays scalar: libm cos)
-        out[0, b] = math.cos(X[3, b]) * math.cos(X[4, b])
+    cos_product_lanes(X[3], X[4], out[0], lo, hi)  # cos(phi) cos(theta) first, in out[0]
     for b in range(*lane_range(lo, hi)):
         dtheta = X[10, b]
         n = drift_numerators(p, b, X[6, b], X[7, b], X[8, b], X[9, b], dtheta, X[11, b], held[0, b])
@@ -210,7 +210,7 @@ def _drift_rows(p, v, ob, out):
 @numba.njit(cache=True, error_model="numpy")
 def _gain_rows(p, g1, out):
     for i in range(g1.shape[0]):
-        g = input_gain_lane(p, 0, math.cos(g1[i, 3]) * math.cos(g1[i, 4]))
+        g = input_gain_lane(p, 0, cos_product(g1[i, 3], g1[i, 4]))
         for j in range(6):
             out[i, j] = g[j]
 

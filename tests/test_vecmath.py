@@ -4,7 +4,7 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from controllers.vecmath import apply
+from quad_env.vecmath import apply
 
 
 def ulps(a, b):

@@ -53,6 +53,7 @@ from quad_env.lanes import copy_lane, lane_range, zero_lanes
 from quad_env.model import SINGULAR_TOLERANCE, input_gain_lane
 from quad_env.params import PlantParams
 from quad_env.plant import LaneDisturbance, RK4Work, advance
+from quad_env.vecmath import cos_product
 
 jit = numba.njit(cache=True, nogil=True, error_model="numpy")
 # Small per-drone helpers, inlined into the phases that call them.
@@ -209,7 +210,7 @@ def _measure(cfg, lanes, select, lo, hi):
                 lanes.meas[j, b] = lanes.x[j, b]
     for b in range(*lane_range(lo, hi)):
         if select[b]:
-            lanes.tilt[b] = math.cos(lanes.meas[3, b]) * math.cos(lanes.meas[4, b])
+            lanes.tilt[b] = cos_product(lanes.meas[3, b], lanes.meas[4, b])
 
 
 @jit
