@@ -49,7 +49,7 @@ from quad_env.envs.core import (
     OBS_SLIDING,
 )
 from quad_env.envs.noise import counter_uniform, inverse_normal_cdf
-from quad_env.lanes import copy_lane, lane_range, zero_lanes
+from quad_env.lanes import copy_lane, copy_lanes, lane_range, zero_lanes
 from quad_env.model import SINGULAR_TOLERANCE, input_gain_lane
 from quad_env.params import PlantParams
 from quad_env.plant import LaneDisturbance, RK4Work, advance
@@ -57,7 +57,7 @@ from quad_env.vecmath import cos_product
 
 jit = numba.njit(cache=True, nogil=True, error_model="numpy")
 # Small per-drone helpers, inlined into the phases that call them.
-per_drone = numba.njit(cache=True, nogil=True, error_model="numpy", inline="always")
+per_drone = numba.njit(cache=True, nogil=True, error_model="numpy")
 
 SMOOTH_CLIP = 10.0  # |change of commanded acceleration| / smoothness_scale counted up to this
 RESYNC_STEPS = 50  # steps between fresh evaluations of the rotated sines of a random disturbance
@@ -452,38 +452,39 @@ def _observe(cfg, lanes, out, scr, reset, active, lo, hi):
     expert is the s of (15) it just computed and is reused."""
     clip = cfg.obs_clip
     obs = out.obs
-    for j in range(6):
-        for b in range(*lane_range(lo, hi)):
-            if not (reset[b] or active[b]):
-                continue
-            r = lanes.reference[b]
-            k = lanes.step[b]
-            e = lanes.meas[j, b] - cfg.ref_tables[r, k, j]
-            de = lanes.meas[6 + j, b] - cfg.ref_tables[r, k, 6 + j]
-            if cfg.residual and scr.expert_ran[b] and cfg.reuse_sliding:
-                s = scr.sliding[j, b]
-            else:
-                s = de + p2_scalar(e, cfg.surface)
+    reuse = cfg.residual and cfg.reuse_sliding
+    first_rotor = obs.shape[1] - 4
+    inv_hover = 1.0 / cfg.rotor_hover
+    # drone by drone: obs is (N, size), so each drone's row is written contiguously
+    for b in range(*lane_range(lo, hi)):
+        if not (reset[b] or active[b]):
+            continue
+        r = lanes.reference[b]
+        k = lanes.step[b]
+        row = cfg.ref_tables[r, k]
+        from_expert = reuse and scr.expert_ran[b]
+        for j in range(6):
+            e = lanes.meas[j, b] - row[j]
+            de = lanes.meas[6 + j, b] - row[6 + j]
+            s = scr.sliding[j, b] if from_expert else de + p2_scalar(e, cfg.surface)
             obs[b, OBS_ERROR + j] = _clip(e, clip)
             obs[b, OBS_RATE + j] = _clip(de, clip)
             obs[b, OBS_SLIDING + j] = _clip(s, clip)
-            obs[b, OBS_REF_VELOCITY + j] = _clip(cfg.ref_tables[r, k, 6 + j], clip)
-            obs[b, OBS_REF_ACCEL + j] = _clip(cfg.ref_tables[r, k, 12 + j] / cfg.ref_accel_scale, clip)
+        for j in range(3):
+            obs[b, OBS_ATTITUDE + j] = _clip(lanes.meas[3 + j, b], clip)
+        for j in range(6):
+            obs[b, OBS_REF_VELOCITY + j] = _clip(row[6 + j], clip)
+        for j in range(6):
+            obs[b, OBS_REF_ACCEL + j] = _clip(row[12 + j] / cfg.ref_accel_scale, clip)
+        for j in range(6):
             obs[b, OBS_PREV_ACTION + j] = lanes.action_prev[j, b]
-            if cfg.residual:
+        if cfg.residual:
+            for j in range(6):
                 obs[b, OBS_EXPERT + j] = _clip((lanes.expert_acc[j, b] - cfg.expert_obs_offset[j])
                                                / cfg.expert_obs_scale[j], clip)
-    for j in range(3):
-        for b in range(*lane_range(lo, hi)):
-            if reset[b] or active[b]:
-                obs[b, OBS_ATTITUDE + j] = _clip(lanes.meas[3 + j, b], clip)
-    if cfg.rotors:  # the measured rotor speeds, w_i / w_hover - 1, after the other entries
-        first = obs.shape[1] - 4
-        inv_hover = 1.0 / cfg.rotor_hover
-        for j in range(4):
-            for b in range(*lane_range(lo, hi)):
-                if reset[b] or active[b]:
-                    obs[b, first + j] = _clip(lanes.meas[12 + j, b] * inv_hover - 1.0, clip)
+        if cfg.rotors:  # the measured rotor speeds, w_i / w_hover - 1, after the other entries
+            for j in range(4):
+                obs[b, first_rotor + j] = _clip(lanes.meas[12 + j, b] * inv_hover - 1.0, clip)
     for b in range(*lane_range(lo, hi)):
         if not (reset[b] or active[b]):
             continue
@@ -511,25 +512,26 @@ def _expert_lanes(cp, pn, cfg, lanes, est, est_saved, reset, active, scr, lo, hi
     for b in range(lo, hi):
         if reset[b]:
             zero_lanes(est, b, b + 1)
-        copy_lane(est_saved, est, b)
+    copy_lanes(est_saved, est, lo, hi)
     control_lanes(cp, pn, lanes.meas, scr.reference, est, cfg.dt, scr.expert_u, scr.sliding, scr.singular,
                   scr.terms, lo, hi)
-    for b in range(lo, hi):
+    for b in range(lo, hi):  # the (rare) drones whose result is not used
         if not (reset[b] or active[b]) or scr.bad[b]:
             copy_lane(est, est_saved, b)
-            continue
-        if scr.singular[b]:
+        elif scr.singular[b]:
             copy_lane(est, est_saved, b)
             scr.bad[b] = True
             for j in range(6):
                 lanes.expert_u[j, b] = 0.0
                 lanes.expert_acc[j, b] = 0.0
-            continue
-        scr.expert_ran[b] = True
-        g = input_gain_lane(pn, b, lanes.tilt[b])
-        for j in range(6):
-            lanes.expert_u[j, b] = scr.expert_u[j, b]
-            lanes.expert_acc[j, b] = scr.expert_u[j, b] * g[j]
+        else:
+            scr.expert_ran[b] = True
+    for j in range(6):  # and the others, row by row
+        for b in range(*lane_range(lo, hi)):
+            if scr.expert_ran[b]:
+                u = scr.expert_u[j, b]
+                lanes.expert_u[j, b] = u
+                lanes.expert_acc[j, b] = u * input_gain_lane(pn, b, lanes.tilt[b])[j]
 
 
 @jit
@@ -537,14 +539,13 @@ def _fill_reference(cfg, lanes, scr, lo, hi, ahead=0):
     """scr.reference of every drone: its reference at step k + ``ahead`` (k its current step) and
     the next-sample rows one step later (both clipped to the table)."""
     last = cfg.ref_tables.shape[1] - 1
-    for b in range(lo, hi):
-        r = lanes.reference[b]
-        k = min(lanes.step[b] + ahead, last)
-        for j in range(18):
-            scr.reference[j, b] = cfg.ref_tables[r, k, j]
-        k_next = min(k + 1, last)  # (at the truncation step the command is never applied)
-        for j in range(12):
-            scr.reference[REF_NEXT + j, b] = cfg.ref_tables[r, k_next, j]
+    for j in range(18):  # row by row: the lane rows are written contiguously
+        for b in range(*lane_range(lo, hi)):
+            scr.reference[j, b] = cfg.ref_tables[lanes.reference[b], min(lanes.step[b] + ahead, last), j]
+    for j in range(12):  # (at the truncation step the command is never applied)
+        for b in range(*lane_range(lo, hi)):
+            k_next = min(min(lanes.step[b] + ahead, last) + 1, last)
+            scr.reference[REF_NEXT + j, b] = cfg.ref_tables[lanes.reference[b], k_next, j]
 
 
 @jit
