@@ -37,7 +37,7 @@ def lowpass_factory(alpha: float):
         state = {"y": None}
 
         def policy(obs):
-            e = batch.lanes.expert_acc.T  # (N, 6), the expert's command at this instant
+            e = batch.lanes.expert_acc[:, :batch.n].T  # (N, 6), the expert's command at this instant
             if state["y"] is None:
                 state["y"] = e.copy()
             y = state["y"]

@@ -371,10 +371,11 @@ def p2_step_constants(hh, act):
 
 
 @inline
-def _power_log_step(t, lr, t_lo, t_hi, hk, alpha, beta):
+def _power_log_step(t, lr, t_lo, t_hi, hk, act):
     """A Halley step on ln(z + hk (z^alpha + z^beta)) - ln r in t = ln z."""
+    alpha, beta = act.alpha, act.beta
     z = fast_exp(t)
-    ta = hk * (z * z if alpha == 2.0 else fast_exp(alpha * t))
+    ta = hk * alpha_power_of_log(z, t, act)
     tb = hk * fast_exp(beta * t)
     f = z + ta + tb
     f1 = z + alpha * ta + beta * tb
@@ -421,8 +422,8 @@ def _p2_polish(z, ao, c, act):
 def p2_resolvent(rhs, c, act):
     """The w with ``w + hh p2(w) = rhs`` (D9), p2 of (12) (odd, increasing, single-valued)."""
     w_in, outer, ao, lr, t_lo, t_hi = _p2_bracket(rhs, c, act)
-    t = _power_log_step(t_hi, lr, t_lo, t_hi, c.hk, act.alpha, act.beta)
-    t = _power_log_step(t, lr, t_lo, t_hi, c.hk, act.alpha, act.beta)
+    t = _power_log_step(t_hi, lr, t_lo, t_hi, c.hk, act)
+    t = _power_log_step(t, lr, t_lo, t_hi, c.hk, act)
     z = _p2_polish(fast_exp(t), ao, c, act)
     w = z if outer else w_in
     return w if rhs >= 0.0 else -w
@@ -447,10 +448,10 @@ def p2_resolve_lanes(values, out, sc, index, c, act, lo, hi):
         sc[1, k] = ao
         sc[2, k] = lr
         sc[3, k] = t_lo
-        sc[4, k] = _power_log_step(t_hi, lr, t_lo, t_hi, c.hk, act.alpha, act.beta)
+        sc[4, k] = _power_log_step(t_hi, lr, t_lo, t_hi, c.hk, act)
         sc[5, k] = t_hi
     for k in range(*lane_range(lo, end)):
-        sc[4, k] = fast_exp(_power_log_step(sc[4, k], sc[2, k], sc[3, k], sc[5, k], c.hk, act.alpha, act.beta))
+        sc[4, k] = fast_exp(_power_log_step(sc[4, k], sc[2, k], sc[3, k], sc[5, k], c.hk, act))
     for k in range(*lane_range(lo, end)):
         z = _p2_polish(sc[4, k], sc[1, k], c, act)
         sc[4, k] = z if sc[6, k] >= 0.0 else -z

@@ -33,6 +33,7 @@ from __future__ import annotations
 import statistics
 import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -70,6 +71,36 @@ def machine_facts() -> dict:
     return facts
 
 
+#: The shared peer script (crazyflow's closed loop), beside the repository.
+PEER_SCRIPT = Path(__file__).resolve().parent.parent.parent / "shared" / "bench" / "crazyflow_bench.py"
+#: Control steps of the peer's runs by N (about a second each).
+PEER_STEPS = {1: 2000, 64: 1000, 1024: 200, 4096: 100, 16384: 50}
+
+
+def peer_rate(python: str, n: int) -> float | None:
+    """crazyflow's drone-steps/s at N = n by :data:`PEER_SCRIPT`, run in the interpreter
+    ``python`` (where crazyflow is installed; this package installs nothing); None if it
+    cannot run there."""
+    import re
+    import subprocess
+    import tempfile
+
+    if not PEER_SCRIPT.exists():
+        return None
+    steps = PEER_STEPS.get(n, max(20, 400_000 // max(n, 1)))
+    code = (f"import runpy, sys; sys.argv = ['crazyflow_bench']; "
+            f"m = runpy.run_path({str(PEER_SCRIPT)!r}, run_name='peer'); "
+            f"print('RATE', m['run']({n}, {steps}))")
+    try:
+        # in a temporary folder: crazyflow's MuJoCo writes a MUJOCO_LOG.TXT into its working directory
+        out = subprocess.run([python, "-c", code], capture_output=True, text=True, timeout=900, check=True,
+                             cwd=tempfile.gettempdir()).stdout
+    except (OSError, subprocess.SubprocessError):
+        return None
+    match = re.search(r"RATE ([0-9.eE+-]+)", out)
+    return float(match.group(1)) if match else None
+
+
 #: The JSON of the run the README's performance table shows (``quadtrack bench --save``).
 BENCH_DATA = "docs/data/bench.json"
 
@@ -93,12 +124,20 @@ def readme_table() -> str:
         return "met" if value >= target else "**not met**"
 
     batch = by_n(r["batch"])
+    peer = by_n(r.get("peer", {}).get("batch", []))
     rows = [("closed loop, one drone (ARPTNSMC + RK4, 1 substep, dt = 1 ms)",
              rate(r["single_drone_steps_per_s"]) + " steps/s",
              f"≥ 200,000: {verdict(r['single_drone_steps_per_s'], 2e5)}")]
     rows.append(("closed loop, " + " / ".join(str(n) for n in batch) + " drones",
                  " / ".join(rate(v) for v in batch.values()) + " drone-steps/s",
                  f"≥ 2 M at 4096: {verdict(batch.get(4096, 0.0), 2e6)}"))
+    if peer:
+        ratio = batch.get(4096, 0.0) / peer[4096] if peer.get(4096) else float("nan")
+        rows.append((f"{r['peer']['name']}, same run, " + " / ".join(str(n) for n in peer) + " drones",
+                     " / ".join(rate(v) for v in peer.values()) + " drone-steps/s",
+                     f"closed loop ≥ 2 × crazyflow at 4096: {ratio:.2f} ×, {verdict(ratio, 2.0)}"))
+    elif "peer" in r:
+        rows.append(("crazyflow, same run", r["peer"].get("error", "not measured"), "closed loop ≥ 2 × crazyflow"))
     for entry in r.get("implicit_batch", []):
         ratio = entry["drone_steps_per_s"] / batch.get(int(entry["n"]), float("nan"))
         rows.append((f"closed loop, implicit ARPTNSMC, {entry['n']} drones (same horizon)",
@@ -110,12 +149,13 @@ def readme_table() -> str:
                      f"≥ 1 M: {verdict(entry['drone_steps_per_s'], 1e6)}"))
     if "env_steps_per_s" in r:
         rows.append(("one `gym.make(\"QuadTrackingResidual-v0\")` env", rate(r["env_steps_per_s"]) + " steps/s",
-                     f"≥ 20,000: {verdict(r['env_steps_per_s'], 2e4)}"))
+                     f"≥ 60,000: {verdict(r['env_steps_per_s'], 6e4)}"))
     vector = by_n(r.get("vector_env", []))
     if vector:
+        share = vector.get(4096, 0.0) / batch[4096] if batch.get(4096) else float("nan")
         rows.append(("vector env, " + " / ".join(str(n) for n in vector) + " drones",
                      " / ".join(rate(v) for v in vector.values()) + " drone-steps/s",
-                     f"≥ 1 M at 4096: {verdict(vector.get(4096, 0.0), 1e6)}"))
+                     f"≥ 0.7 × closed loop at 4096: {share:.2f} ×, {verdict(share, 0.7)}"))
     rows.append(("peak memory (the whole bench run)", f"{r['peak_memory_mb']:.0f} MB", ""))
     load = f", load average {r['load_average']:.2f} at the end" if "load_average" in r else ""
     lines = [f"`quadtrack bench --save {BENCH_DATA}` on {r.get('date', '?')}, {r.get('machine', '?')}, "
@@ -152,6 +192,51 @@ def peer_table() -> str:
         share = f"{row['vector_env'] / row['closed_loop']:.2f}" if row.get("vector_env") else "–"
         lines.append(f"| {row['n']} | {cell(row['closed_loop'])} | {cell(row.get('vector_env'))} | {cell(peer)} "
                      f"| {ratio} | {share} |")
+    return "\n".join(lines) + "\n"
+
+
+#: The JSON of ``python scripts/operation_count.py`` (docs/PERFORMANCE.md).
+OPERATION_DATA = "docs/data/operation_count.json"
+
+
+def operation_table() -> str:
+    """docs/PERFORMANCE.md's cost of a drone-step against the machine's peak, from
+    :data:`OPERATION_DATA` and the closed loop's rate at 4096 drones in :data:`PEER_DATA`."""
+    import json
+
+    from quad_env.docblocks import ROOT
+
+    with open(ROOT / OPERATION_DATA, encoding="utf-8") as handle:
+        r = json.load(handle)
+    with open(ROOT / PEER_DATA, encoding="utf-8") as handle:
+        peer = json.load(handle)
+    blocks = r["blocks"]
+    lines = [f"`python scripts/operation_count.py` on {r['date']}, {r['machine']}: floating-point operations "
+             "(an FMA counts two) per call of each block, counted in its machine code, and per drone-step:", "",
+             "| part | block | flops per call | calls per drone-step | flops per drone-step |",
+             "| --- | --- | --- | --- | --- |"]
+    for part, block, calls in r["calls"]:
+        flops = blocks[block]["flops"]
+        lines.append(f"| {part} | `{block}` | {flops:.0f} | {calls} | {calls * flops:,.0f} |")
+    lines.append(f"| plant RK4 (5) | stage states and update | – | 1 | {r['rk4_update_flops']:,.0f} |")
+    lines.append(f"| **total** (a lower bound) | | | | **{r['flops_per_drone_step']:,.0f}** |")
+    lines += ["", "| part | flops per drone-step | share |", "| --- | --- | --- |"]
+    for part, flops in r["parts"].items():
+        lines.append(f"| {part} | {flops:,.0f} | {flops / r['flops_per_drone_step']:.0%} |")
+    limit = r["limit_drone_steps_per_s"]
+    lines += ["", f"Transcendental kernels, flops per call: exp {blocks['fast_exp']['flops']:.0f}, "
+              f"log {blocks['fast_log']['flops']:.0f}, asin {blocks['fast_asin']['flops']:.0f}, "
+              f"cos {blocks['fast_cos']['flops']:.0f}.", "",
+              f"Peak: {r['cores']} cores x {r['lanes']} lanes x {r['fma_pipes']} FMA pipes x 2 flops x "
+              f"{r['clock_hz_estimate'] / 1e9:.2f} GHz (estimated) = {r['peak_flops'] / 1e9:.0f} GFlop/s, so at "
+              f"most {limit / 1e6:.1f} M drone-steps/s."]
+    row = next((x for x in peer["rows"] if x["n"] == 4096), None)
+    if row is not None:
+        share = row["closed_loop"] / limit
+        lines.append(f"The closed loop at 4096 drones ran at {row['closed_loop'] / 1e6:.2f} M drone-steps/s "
+                     f"({peer['date']}), {share:.0%} of that limit, "
+                     f"{row['closed_loop'] * r['flops_per_drone_step'] / 1e9:.0f} GFlop/s"
+                     + (f"; crazyflow at {row['crazyflow'] / 1e6:.2f} M." if row.get("crazyflow") else "."))
     return "\n".join(lines) + "\n"
 
 

@@ -65,11 +65,30 @@ class LoopBuffers(NamedTuple):
     done: np.ndarray       #: (N,) int64 control steps completed
 
 
-def loop_buffers(plant: PlantSpec, n: int, n_steps: int) -> LoopBuffers:
-    """The :class:`LoopBuffers` of ``n`` drones on ``plant`` (``done`` starts at ``n_steps``)."""
-    return LoopBuffers(np.zeros((plant.input_size, n)), np.zeros((REF_ROWS, n)), np.zeros((6, n)),
-                       np.zeros(n, dtype=np.bool_), model_terms(n), np.zeros((plant.held_size, n)),
-                       rk4_work(plant.state_size, n), np.empty((plant.state_size, n)), np.zeros(n, dtype=np.bool_),
+def lane_width(n: int) -> int:
+    """Columns of the (rows, width) lane arrays of n drones in the fused loop.
+
+    A block of :data:`BLOCK_SIZE` drones touches 16 cache lines of each of a few hundred
+    rows. Rows a multiple of 4 KiB apart (n = 4096: 32 KiB) put those lines into the same
+    16 sets of the L1 and L2 caches, whose 8 ways cannot hold them, and the block streams
+    from L3. The width makes the rows 16 lines (one block's segment) plus a multiple of 64
+    lines apart, so that consecutive rows fill the next 16 sets; n < 504 (rows < 4 KiB
+    apart) keeps n.
+    """
+    lines = -(-int(n) // 8)
+    if lines < 64:
+        return int(n)
+    return 8 * (lines + (16 - lines) % 64)
+
+
+def loop_buffers(plant: PlantSpec, n: int, n_steps: int, width: int | None = None) -> LoopBuffers:
+    """The :class:`LoopBuffers` of ``n`` drones on ``plant`` (``done`` starts at ``n_steps``); the
+    (rows, N) lane arrays are ``width`` >= n wide (default n; :func:`lane_width` for speed), the
+    (N,) status arrays n long (the fused loop's drone count is ``done``'s length)."""
+    w = n if width is None else int(width)
+    return LoopBuffers(np.zeros((plant.input_size, w)), np.zeros((REF_ROWS, w)), np.zeros((6, w)),
+                       np.zeros(w, dtype=np.bool_), model_terms(w), np.zeros((plant.held_size, w)),
+                       rk4_work(plant.state_size, w), np.empty((plant.state_size, w)), np.zeros(n, dtype=np.bool_),
                        np.zeros(n, dtype=np.int64),
                        np.full(n, n_steps, dtype=np.int64))
 
@@ -196,7 +215,8 @@ def freeze_records(rec, x0, buf, n_steps, lo, hi):
 def closed_loop(first_block, end_block, block, cp, pn, pp, X, x0, cst, ref_table, dist_table, dt, n_sub, n_steps,
                 limit, rec, buf):
     """The fused closed loop (module docstring) of blocks first_block..end_block of ``block``
-    drones of X (state_size, N), in place; run it on all blocks with
+    drones, in place on X (state_size, >= N) (N = the length of ``buf.done``: the lane arrays
+    may be wider, :func:`lane_width`); run it on all blocks with
     :func:`quad_env.parallel.run_blocks`.
 
     ``x0`` is the initial state (for records of drones that stop at once); ``ref_table``
@@ -204,7 +224,7 @@ def closed_loop(first_block, end_block, block, cp, pn, pp, X, x0, cst, ref_table
     ``dist_table`` (n_steps, n_sub, 3, 6) hold the reference and the disturbance on the time
     grid, shared by all drones.
     """
-    n = X.shape[1]
+    n = buf.done.shape[0]
     h = dt / n_sub
     for ib in range(first_block, end_block):
         lo = ib * block

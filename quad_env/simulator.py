@@ -31,6 +31,7 @@ from quad_env.loop import (
     block_size,
     closed_loop,
     freeze_records,
+    lane_width,
     loop_buffers,
     plant_step,
     record_step,
@@ -228,16 +229,23 @@ def simulate(controller: Controller, reference="butterfly", disturbance=None, x0
     dist_tab = disturbance_table(dist, n_steps, dt, substeps)
     controller.reset(n)
 
-    buf = loop_buffers(plant_spec, n, n_steps)
     rec = records(plant_spec, n, n_steps, record_every)
-    X = np.ascontiguousarray(x.T)
     start = time.perf_counter()
     if controller.compiled:
+        # lane arrays wider than n (lane_width: their rows then spread over the cache sets); the
+        # fused loop steps the first n lanes only, the others stay zero
+        width = lane_width(n)
+        buf = loop_buffers(plant_spec, n, n_steps, width)
+        X = np.zeros((x.shape[1], width))
+        X[:, :n] = x.T
         block = block_size(n)
         run_blocks(closed_loop, -(-n // block), block, controller.kernel_record(), controller.nominal.record(),
                    plant.record(), X, X.copy(), controller.state, ref_table, dist_tab, dt, substeps, n_steps,
                    divergence_limit, rec, buf)
+        X = X[:, :n]
     else:
+        buf = loop_buffers(plant_spec, n, n_steps)
+        X = np.ascontiguousarray(x.T)
         _python_loop(controller, plant.record(), X, ref_table, dist_tab, dt, substeps, n_steps, divergence_limit,
                      rec, buf)
     wall = time.perf_counter() - start

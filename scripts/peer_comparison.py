@@ -19,31 +19,13 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import re
-import subprocess
 import sys
-import tempfile
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
-PEER_SCRIPT = ROOT.parent / "shared" / "bench" / "crazyflow_bench.py"
-PEER_STEPS = {1: 2000, 64: 1000, 1024: 200, 4096: 100, 16384: 50}
+sys.path.insert(0, str(ROOT))
 
-
-def peer_rate(python: str, n: int) -> float | None:
-    """crazyflow's drone-steps/s at N = n, run in ``python`` (None if it cannot run)."""
-    steps = PEER_STEPS.get(n, max(20, 400_000 // max(n, 1)))
-    code = (f"import runpy, sys; sys.argv = ['crazyflow_bench']; "
-            f"m = runpy.run_path({str(PEER_SCRIPT)!r}, run_name='peer'); "
-            f"print('RATE', m['run']({n}, {steps}))")
-    try:
-        # in a temporary folder: crazyflow's MuJoCo writes a MUJOCO_LOG.TXT into its working directory
-        out = subprocess.run([python, "-c", code], capture_output=True, text=True, timeout=900, check=True,
-                             cwd=tempfile.gettempdir()).stdout
-    except (OSError, subprocess.SubprocessError):
-        return None
-    match = re.search(r"RATE ([0-9.eE+-]+)", out)
-    return float(match.group(1)) if match else None
+from quad_env.benchmark import PEER_SCRIPT, peer_rate  # noqa: E402
 
 
 def main() -> int:

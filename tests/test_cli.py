@@ -211,6 +211,37 @@ def test_bench_merges_env_results(capsys, monkeypatch):
     assert rc == 0 and "env_steps_per_s" not in json.loads(out)
 
 
+def test_bench_measures_the_peer_in_the_same_run_and_the_readme_table_judges_it(capsys, monkeypatch, tmp_path):
+    import quad_env.benchmark
+    import quad_env.docblocks
+
+    fake = {"single_drone_steps_per_s": 3.0e5, "batch": [{"n": 1024, "drone_steps_per_s": 4.0e6},
+                                                          {"n": 4096, "drone_steps_per_s": 5.0e6}],
+            "peak_memory_mb": 100.0, "threads": 2, "loop": "test", "quick": True}
+    monkeypatch.setattr(quad_env.benchmark, "run_benchmarks", lambda quick=False: dict(fake))
+    monkeypatch.setattr(quad_env.benchmark, "peer_rate", lambda python, n: {1024: 2.0e6, 4096: 3.0e6}[n])
+    env = types.ModuleType("quad_env.envs.benchmark")
+    env.run_env_benchmarks = lambda quick: {"env_steps_per_s": 7.0e4,
+                                            "vector_env": [{"n": 4096, "drone_steps_per_s": 3.0e6}]}
+    monkeypatch.setitem(sys.modules, "quad_env.envs.benchmark", env)
+    saved = tmp_path / "docs" / "data" / "bench.json"
+    saved.parent.mkdir(parents=True)
+    rc, out, _ = run_cli(capsys, "bench", "--quick", "--json", "--peer-python", sys.executable, "--save", str(saved))
+    data = json.loads(out)
+    assert rc == 0 and [e["n"] for e in data["peer"]["batch"]] == [1024, 4096]
+    monkeypatch.setattr(quad_env.docblocks, "ROOT", tmp_path)
+    table = quad_env.benchmark.readme_table()
+    assert "1.67 ×, **not met**" in table  # 5 M / 3 M < 2
+    assert "0.60 ×, **not met**" in table  # vector env 3 M / closed loop 5 M < 0.7
+    assert "≥ 60,000: met" in table
+    # the peer missing: said so, not a ratio
+    monkeypatch.setattr(quad_env.benchmark, "peer_rate", lambda python, n: None)
+    rc, out, _ = run_cli(capsys, "bench", "--quick", "--json", "--peer-python", sys.executable)
+    assert rc == 0 and "did not run" in json.loads(out)["peer"]["error"]
+    rc, _, err = run_cli(capsys, "bench", "--quick", "--peer-python", str(tmp_path / "no-python"))
+    assert rc == 2 and "--peer-python" in err and "Traceback" not in err
+
+
 def test_benchmark_functions_measure_something():
     from quad_env.benchmark import drone_steps_per_second, initial_states, peak_memory_mb
 

@@ -22,6 +22,9 @@ def add_parser(subparsers) -> None:
     p.add_argument("--quick", action="store_true", help="short measurements (a smoke test, noisier)")
     p.add_argument("--save", metavar="FILE", help="also write the JSON object to FILE (the README's performance "
                    "table is rendered from docs/data/bench.json: python scripts/update_docs.py)")
+    p.add_argument("--peer-python", metavar="PYTHON",
+                   help="also measure crazyflow (../shared/bench/crazyflow_bench.py) at the batch sizes, in this "
+                        "interpreter, where crazyflow is installed (quadtrack installs nothing)")
     p.set_defaults(func=run)
 
 
@@ -52,12 +55,14 @@ def format_table(results: dict) -> str:
     for entry in results.get("rotor_batch", []):
         rows.append((f"rotor plant, cascade, batch of {entry['n']}",
                      _rate(entry["drone_steps_per_s"]) + " drone-steps/s"))
+    for entry in results.get("peer", {}).get("batch", []):
+        rows.append((f"crazyflow, batch of {entry['n']} drones", _rate(entry["drone_steps_per_s"]) + " drone-steps/s"))
     if "env_steps_per_s" in results:
         rows.append(("gymnasium env (one drone)", _rate(results["env_steps_per_s"]) + " steps/s"))
     for entry in results.get("vector_env", []):
         rows.append((f"vector env of {entry['n']} drones", _rate(entry["drone_steps_per_s"]) + " drone-steps/s"))
     known = {"single_drone_steps_per_s", "single_drone_recorded_steps_per_s", "batch", "threads", "loop",
-             "quick", "peak_memory_mb", "env_steps_per_s", "vector_env", "implicit_batch", "rotor_batch"}
+             "quick", "peak_memory_mb", "env_steps_per_s", "vector_env", "implicit_batch", "rotor_batch", "peer"}
     for key, value in results.items():
         if key not in known and isinstance(value, (int, float)):
             rows.append((key.replace("_", " "), f"{value:,.4g}"))
@@ -69,10 +74,24 @@ def format_table(results: dict) -> str:
 
 def run(args) -> int:
     import json
+    import os
+    import shutil
 
-    from quad_env.benchmark import machine_facts, peak_memory_mb, run_benchmarks
+    from quad_env.benchmark import PEER_SCRIPT, machine_facts, peak_memory_mb, peer_rate, run_benchmarks
+    from quad_env.cli import UserError
 
+    peer_python = args.peer_python
+    if peer_python is not None and shutil.which(peer_python) is None and not os.access(peer_python, os.X_OK):
+        raise UserError(f"--peer-python: {peer_python} is not an executable Python")
     results = run_benchmarks(quick=args.quick)
+    if peer_python is not None:
+        entries = [{"n": entry["n"], "drone_steps_per_s": peer_rate(peer_python, entry["n"])}
+                   for entry in results["batch"]]
+        if all(e["drone_steps_per_s"] for e in entries):
+            results["peer"] = {"name": f"crazyflow, {PEER_SCRIPT.name}", "python": peer_python, "batch": entries}
+        else:
+            results["peer"] = {"error": f"crazyflow did not run in {peer_python} (is it installed there, and "
+                                        f"{PEER_SCRIPT} present?)"}
     env = _env_results(args.quick)
     if env:
         results.update(env)

@@ -17,7 +17,7 @@ from controllers.kernels import REF_ROWS, model_terms
 from quad_env.envs import kernels
 from quad_env.envs.core import EnvParams, build_config, paper_initial_states
 from quad_env.envs.episode import Episode, draw_episode
-from quad_env.loop import block_size
+from quad_env.loop import block_size, lane_width
 from quad_env.parallel import run_blocks
 from quad_env.params import PlantParams
 from quad_env.plant import rk4_work
@@ -48,31 +48,34 @@ class DroneBatch:
         else:
             plant, n_state, n_held = body, 12, 1
         self.n_state = n_state
+        # the (rows, N) lane arrays are w >= N wide (lane_width: rows spread over the cache sets);
+        # the kernels step lanes 0..N-1 only
+        self.width = w = lane_width(n)
         self.lanes = kernels.DroneLanes(
-            x=np.zeros((n_state, n)), meas=np.zeros((n_state, n)), tilt=np.ones(n), expert_u=np.zeros((6, n)),
-            expert_acc=np.zeros((6, n)), acc_prev=np.zeros((6, n)), action_prev=np.zeros((6, n)),
-            delay_buffer=np.zeros((params.action_delay + 1, 6, n)),
+            x=np.zeros((n_state, w)), meas=np.zeros((n_state, w)), tilt=np.ones(n), expert_u=np.zeros((6, w)),
+            expert_acc=np.zeros((6, w)), acc_prev=np.zeros((6, w)), action_prev=np.zeros((6, w)),
+            delay_buffer=np.zeros((params.action_delay + 1, 6, w)),
             plant=plant,
-            d_offset=np.zeros((6, n)), d_amplitude=np.zeros((6, k, n)), d_frequency=np.zeros((6, k, n)),
-            d_phase=np.zeros((6, k, n)), d_onset=np.full(n, -np.inf), d_shared=np.zeros(n, dtype=np.bool_),
-            d_rotation=np.zeros((4, 6, k, n)), noise_key=np.zeros(n, dtype=np.uint64),
+            d_offset=np.zeros((6, w)), d_amplitude=np.zeros((6, k, w)), d_frequency=np.zeros((6, k, w)),
+            d_phase=np.zeros((6, k, w)), d_onset=np.full(n, -np.inf), d_shared=np.zeros(n, dtype=np.bool_),
+            d_rotation=np.zeros((4, 6, k, w)), noise_key=np.zeros(n, dtype=np.uint64),
             step=np.zeros(n, dtype=np.int64), reference=np.zeros(n, dtype=np.int64),
             status=np.zeros(n, dtype=np.int64))
         self.outputs = kernels.EnvOutputs(
             obs=np.zeros((n, params.obs_size), dtype=np.float32), reward=np.zeros(n),
             terminated=np.zeros(n, dtype=np.bool_), truncated=np.zeros(n, dtype=np.bool_),
-            diverged=np.zeros(n, dtype=np.bool_), error=np.zeros((6, n)), control=np.zeros((6, n)),
-            residual=np.zeros((6, n)))
+            diverged=np.zeros(n, dtype=np.bool_), error=np.zeros((6, w)), control=np.zeros((6, w)),
+            residual=np.zeros((6, w)))
         self.scratch = kernels.EnvScratch(
-            command=np.zeros((6, n)), held=np.zeros((n_held, n)), work=rk4_work(n_state, n),
-            last=np.zeros((n_state, n)),
-            disturbance=np.zeros((sub, 3, 6, n)), reference=np.zeros((REF_ROWS, n)), expert_u=np.zeros((6, n)),
-            sliding=np.zeros((6, n)), singular=np.zeros(n, dtype=np.bool_), terms=model_terms(n),
+            command=np.zeros((6, w)), held=np.zeros((n_held, w)), work=rk4_work(n_state, w),
+            last=np.zeros((n_state, w)),
+            disturbance=np.zeros((sub, 3, 6, w)), reference=np.zeros((REF_ROWS, w)), expert_u=np.zeros((6, w)),
+            sliding=np.zeros((6, w)), singular=np.zeros(n, dtype=np.bool_), terms=model_terms(w),
             bad=np.zeros(n, dtype=np.bool_), stepped=np.zeros(n, dtype=np.bool_),
             expert_ran=np.zeros(n, dtype=np.bool_), effort=np.zeros(n), smooth=np.zeros(n), e_pos=np.zeros(n),
-            e_att=np.zeros(n), e_vel=np.zeros(n), predicted=np.zeros((n_state, n)),
-            pred_held=np.zeros((n_held, n)), pred_work=rk4_work(n_state, n), pred_command=np.zeros((6, n)),
-            pred_zero=np.zeros((sub, 3, 6, n)))
+            e_att=np.zeros(n), e_vel=np.zeros(n), predicted=np.zeros((n_state, w)),
+            pred_held=np.zeros((n_held, w)), pred_work=rk4_work(n_state, w), pred_command=np.zeros((6, w)),
+            pred_zero=np.zeros((sub, 3, 6, w)))
         expert = params.expert
         if expert is not None:
             self.expert_record = expert.kernel_record()
@@ -144,33 +147,33 @@ class DroneBatch:
     @property
     def x(self) -> np.ndarray:
         """(N, 12) true states, (N, 16) on the rotor plant (a view)."""
-        return self.lanes.x.T
+        return self.lanes.x[:, :self.n].T
 
     @property
     def meas(self) -> np.ndarray:
         """(N, 12) measured states (a view)."""
-        return self.lanes.meas.T
+        return self.lanes.meas[:, :self.n].T
 
     @property
     def uexp(self) -> np.ndarray:
         """(N, 6) the expert's u at the current instant, (N, 4) rotor-speed commands on the rotor plant (a view)."""
-        return self.lanes.expert_u[:self.control_size].T
+        return self.lanes.expert_u[:self.control_size, :self.n].T
 
     @property
     def err(self) -> np.ndarray:
         """(N, 6) true tracking error after the last call (a view)."""
-        return self.outputs.error.T
+        return self.outputs.error[:, :self.n].T
 
     @property
     def ctrl(self) -> np.ndarray:
         """(N, 6) the u applied to the plant in the last step, (N, 4) rotor-speed commands on the
         rotor plant (a view)."""
-        return self.outputs.control[:self.control_size].T
+        return self.outputs.control[:self.control_size, :self.n].T
 
     @property
     def resacc(self) -> np.ndarray:
         """(N, 6) residual_scale * action of the last step (a view)."""
-        return self.outputs.residual.T
+        return self.outputs.residual[:, :self.n].T
 
     @property
     def obs(self) -> np.ndarray:

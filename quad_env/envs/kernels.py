@@ -746,7 +746,7 @@ def env_blocks(first_block, end_block, block, reset, active, action, data):
     """:func:`env_block` on blocks first_block..end_block of ``block`` drones of the
     environment ``data`` (:class:`EnvData`); run it on all blocks with
     :func:`quad_env.parallel.run_blocks`."""
-    n = data.lanes.x.shape[1]
+    n = reset.shape[0]  # (the lane arrays may be wider: DroneBatch.width)
     for ib in range(first_block, end_block):
         env_block(ib * block, min(n, (ib + 1) * block), reset, active, data.config, data.expert, data.nominal,
                   data.lanes, data.expert_state, data.expert_saved, action, data.outputs, data.scratch)
