@@ -72,7 +72,7 @@ def lane_width(n: int) -> int:
     rows. Rows a multiple of 4 KiB apart (n = 4096: 32 KiB) put those lines into the same
     16 sets of the L1 and L2 caches, whose 8 ways cannot hold them, and the block streams
     from L3. The width makes the rows 16 lines (one block's segment) plus a multiple of 64
-    lines apart, so that consecutive rows fill the next 16 sets; n < 504 (rows < 4 KiB
+    lines apart, so that consecutive rows fill the next 16 sets; n <= 504 (rows < 4 KiB
     apart) keeps n.
     """
     lines = -(-int(n) // 8)

@@ -12,6 +12,7 @@ from hypothesis import strategies as st
 from scipy import integrate
 
 from controllers.activations import (
+    activation_params,
     p1,
     p2,
     p3,
@@ -207,3 +208,27 @@ def test_wrappers_keep_shape():
     for f in (p1, p2, rho, p3):
         assert f(x).shape == (3, 4)
     assert np_lambda(2.0, 0.2) == pytest.approx(predefined_time_constant(2.0, 0.2), rel=1e-15)
+
+
+
+@given(st.floats(min_value=-50.0, max_value=50.0, allow_nan=False))
+def test_alpha_two_resolved_when_compiled_gives_the_general_numbers(xi):
+    """activation_params(alpha=2) compiles |xi|^alpha as a product (SquarePower); the same record
+    with the general form (an exponential, then selected away) gives the same bits."""
+    from controllers.activations import GeneralPower, SquarePower, _map_p1, _map_p2
+
+    act = activation_params()
+    assert isinstance(act.alpha_form, SquarePower)
+    assert isinstance(activation_params(alpha=2.5).alpha_form, GeneralPower)
+    general = act._replace(alpha_form=GeneralPower())
+    x = np.array([xi, 0.5 * xi, 1e-3 * xi])
+    gains = np.full(3, 0.7)
+    for slope in (False, True):
+        a, b = np.empty(3), np.empty(3)
+        _map_p2(x, a, act, slope)
+        _map_p2(x, b, general, slope)
+        np.testing.assert_array_equal(a, b)
+    a, b = np.empty(3), np.empty(3)
+    _map_p1(x, gains, a, act)
+    _map_p1(x, gains, b, general)
+    np.testing.assert_array_equal(a, b)

@@ -223,3 +223,29 @@ def test_env_benchmark_returns_the_documented_fields(monkeypatch):
     assert [e["n"] for e in out["vector_env"]] == [64, 1024, 4096]
     assert out["vector_env"][2]["drone_steps_per_s"] == 1.0e6 + 4096
     assert out["residual_benchmark_drone_steps_per_s"] > 0
+
+
+def test_padded_lane_arrays_change_no_drone():
+    """From 505 drones the lane arrays are wider than N (quad_env.loop.lane_width): the drones'
+    numbers are those of single environments all the same, the views N rows long."""
+    from quad_env.loop import lane_width
+
+    n = 520
+    assert lane_width(n) > n and (lane_width(n) // 8) % 64 == 16
+    vec = QuadTrackingResidualVectorEnv(n, **DELAY_KNOBS)
+    assert vec.batch.width == lane_width(n) and vec.batch.lanes.x.shape[1] == lane_width(n)
+    obs_v, _ = vec.reset(seed=7)
+    picks = (0, 257, n - 1)
+    singles = {i: gym.make("QuadTrackingResidual-v0", **DELAY_KNOBS) for i in picks}
+    for i, env in singles.items():
+        np.testing.assert_array_equal(obs_v[i], env.reset(seed=7 + i)[0])
+    rng = np.random.default_rng(2)
+    for _ in range(5):
+        a = 0.3 * rng.uniform(-1, 1, (n, 6))
+        ov, rv, *_ = vec.step(a)
+        assert vec.batch.x.shape[0] == n and vec.batch.uexp.shape[0] == n
+        for i, env in singles.items():
+            o, r, *_ = env.step(a[i])
+            np.testing.assert_array_equal(ov[i], o)
+            assert rv[i] == r
+            np.testing.assert_array_equal(vec.batch.x[i], env.unwrapped.state)

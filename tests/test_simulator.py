@@ -161,3 +161,20 @@ def test_an_unregistered_controller_record_is_a_clear_error():
         simulator.simulate(Stray(), "butterfly", None, duration=0.01, dt=1e-3)
     with pytest.raises(TypeError, match="register_control"):
         Stray()(BUTTERFLY_X0, np.zeros(18), 1e-3)
+
+
+def test_padded_lane_arrays_change_no_drone():
+    """From 505 drones the fused loop's lane arrays are wider than N (lane_width: rows spread
+    over the cache sets); every drone's numbers are still its own single run's."""
+    from quad_env.loop import lane_width
+
+    for n in (1, 37, 504, 505, 4096, 16384):
+        w = lane_width(n)
+        assert w >= n and (w == n if n <= 504 else (w // 8) % 64 == 16 and w - n < 512)
+    x0 = _initial_states(600, seed=5)
+    batch = simulator.simulate(ARPTNSMC(), "butterfly", "hybrid", x0=x0, duration=0.2)
+    assert batch.final_state.shape == (600, 12) and batch.state.shape[1] == 600
+    for i in (0, 311, 599):
+        single = simulator.simulate(ARPTNSMC(), "butterfly", "hybrid", x0=x0[i], duration=0.2)
+        assert np.array_equal(single.state[:, 0], batch.state[:, i])
+        assert np.array_equal(single.final_state[0], batch.final_state[i])

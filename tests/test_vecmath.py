@@ -46,3 +46,44 @@ def test_log_property(x):
     ref = np.log(np.array([x]))
     got = apply("log", np.array([x]))
     assert abs(got[0] - ref[0]) <= np.spacing(abs(ref[0])) or ref[0] == got[0]
+
+
+def test_cos_within_one_ulp_up_to_its_limit_and_libm_beyond():
+    from quad_env.vecmath import COS_LIMIT
+
+    rng = np.random.default_rng(0)
+    k = np.arange(-20000, 20000)
+    near_zeros = (k + 0.5) * np.pi  # where cos is tiny: the reduction by pi/2 must be exact
+    x = np.concatenate([np.linspace(-10.0, 10.0, 200_001), rng.uniform(-COS_LIMIT, COS_LIMIT, 200_000),
+                        near_zeros, np.nextafter(near_zeros, np.inf), [0.0, -0.0, 1e-300, np.pi / 4, COS_LIMIT]])
+    assert np.max(ulps(apply("cos", x), np.cos(x))) <= 1.0
+    beyond = np.array([np.nextafter(COS_LIMIT, np.inf), -3e6, 1e300])
+    np.testing.assert_array_equal(apply("cos", beyond), np.cos(beyond))  # libm takes over
+    with np.errstate(invalid="ignore"):
+        assert np.all(np.isnan(apply("cos", np.array([np.inf, -np.inf, np.nan]))))
+
+
+def test_cos_product_lanes_equals_the_scalar_product_lane_by_lane():
+    import numba
+
+    from quad_env.vecmath import COS_LIMIT, cos_product, cos_product_lanes
+
+    @numba.njit
+    def both(a, b, out, ref):
+        cos_product_lanes(a, b, out, 0, a.size)
+        for i in range(a.size):
+            ref[i] = cos_product(a[i], b[i])
+
+    rng = np.random.default_rng(1)
+    a = rng.uniform(-3.0, 3.0, 1001)
+    b = rng.uniform(-3.0, 3.0, 1001)
+    a[::50] = rng.uniform(-4 * COS_LIMIT, 4 * COS_LIMIT, a[::50].size)  # some lanes need libm
+    out, ref = np.empty_like(a), np.empty_like(a)
+    both(a, b, out, ref)
+    np.testing.assert_array_equal(out, ref)
+
+
+@settings(max_examples=300, deadline=None)
+@given(st.floats(min_value=-1e6, max_value=1e6))
+def test_cos_property(x):
+    assert ulps(apply("cos", np.array([x])), np.cos(np.array([x])))[0] <= 1.0
