@@ -129,10 +129,15 @@ def activation_pows(a, act):
     return abs_pows(a, act.alpha, act.beta)
 
 
+def _square_power(act_type) -> bool:
+    """Whether the numba type of an :class:`ActivationParams` has alpha_form SquarePower."""
+    form = act_type.types[act_type.fields.index("alpha_form")]
+    return getattr(form, "instance_class", None) is SquarePower
+
+
 @overload(activation_pows, jit_options={"cache": True, "nogil": True, "error_model": "numpy"})
 def _activation_pows(a, act):
-    form = act.types[act.fields.index("alpha_form")]
-    if getattr(form, "instance_class", None) is SquarePower:
+    if _square_power(act):
         return lambda a, act: abs_pows(a, 2.0, act.beta)
     return lambda a, act: abs_pows(a, act.alpha, act.beta)
 
@@ -144,8 +149,7 @@ def alpha_power_of_log(z, t, act):
 
 @overload(alpha_power_of_log, jit_options={"cache": True, "nogil": True, "error_model": "numpy"})
 def _alpha_power_of_log(z, t, act):
-    form = act.types[act.fields.index("alpha_form")]
-    if getattr(form, "instance_class", None) is SquarePower:
+    if _square_power(act):
         return lambda z, t, act: z * z
     return lambda z, t, act: z * z if act.alpha == 2.0 else fast_exp(act.alpha * t)
 

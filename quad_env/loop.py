@@ -71,14 +71,15 @@ def lane_width(n: int) -> int:
     A block of :data:`BLOCK_SIZE` drones touches 16 cache lines of each of a few hundred
     rows. Rows a multiple of 4 KiB apart (n = 4096: 32 KiB) put those lines into the same
     16 sets of the L1 and L2 caches, whose 8 ways cannot hold them, and the block streams
-    from L3. The width makes the rows 16 lines (one block's segment) plus a multiple of 64
-    lines apart, so that consecutive rows fill the next 16 sets; n <= 504 (rows < 4 KiB
+    from L3. The width makes the rows one block's segment (16 lines) plus a multiple of 64
+    lines (4 KiB) apart, so that consecutive rows fill the next sets; n <= 504 (rows < 4 KiB
     apart) keeps n.
     """
-    lines = -(-int(n) // 8)
+    lines = -(-int(n) // 8)  # 8 doubles per 64-byte line
     if lines < 64:
         return int(n)
-    return 8 * (lines + (16 - lines) % 64)
+    segment = BLOCK_SIZE // 8
+    return 8 * (lines + (segment - lines) % 64)
 
 
 def loop_buffers(plant: PlantSpec, n: int, n_steps: int, width: int | None = None) -> LoopBuffers:

@@ -61,20 +61,19 @@ MANTISSA_MASK = np.uint64(0x000FFFFFFFFFFFFF)
 ONE_EXPONENT = np.uint64(0x3FF0000000000000)
 TWO52 = 4503599627370496.0
 TWO52_BITS = np.uint64(0x4330000000000000)  # the bits of 2^52
-EXP_SHIFTER = 1023.0 + 6755399441055744.0  # the exponent bias + 1.5 * 2^52
 HIGH_WORD_MASK = np.uint64(0xFFFFFFFF00000000)
 
-# fdlibm's three 33-bit parts of pi/2 and their tails (e_rem_pio2.c); n * pio2_k is exact for
+# fdlibm's three 33-bit parts of pi/2 and the tails of the last two (e_rem_pio2.c); n * pio2_k is exact for
 # |n| < 2^20, so the reduction below is exact to the double tail for |x| <= COS_LIMIT.
 INV_PIO2 = 6.36619772367581382433e-01
 PIO2_1 = 1.57079632673412561417e+00
-PIO2_1T = 6.07710050650619224932e-11
 PIO2_2 = 6.07710050630396597660e-11
 PIO2_2T = 2.02226624879595063154e-21
 PIO2_3 = 2.02226624871116645580e-21
 PIO2_3T = 8.47842766036889956997e-32
 COS_LIMIT = 1.0e6
 ROUND_SHIFTER = 6755399441055744.0  # 1.5 * 2^52: x + it - it rounds x to an integer (|x| < 2^51)
+EXP_SHIFTER = 1023.0 + ROUND_SHIFTER  # the exponent bias + 1.5 * 2^52 (fast_exp's scale)
 
 # FreeBSD k_cos.c and k_sin.c minimax coefficients on [-pi/4, pi/4].
 C1 = 4.16666666666666019037e-02
@@ -205,7 +204,6 @@ def fast_cos(x):
     kernel of the quadrant n mod 4, selected without branches."""
     fn = (x * INV_PIO2 + ROUND_SHIFTER) - ROUND_SHIFTER  # round to nearest
     r = x - fn * PIO2_1
-    w = fn * PIO2_1T
     t = r
     w = fn * PIO2_2
     r = t - w
@@ -223,10 +221,16 @@ def fast_cos(x):
 
 
 @kernel
+def _in_cos_domain(a, b):
+    """Both arguments within :data:`COS_LIMIT` (False for NaN)."""
+    return abs(a) <= COS_LIMIT and abs(b) <= COS_LIMIT
+
+
+@kernel
 def cos_product(a, b):
     """cos(a) cos(b), through :func:`fast_cos` where both are within its domain, else libm
     (a compiled select: for vectorised callers use :func:`cos_product_lanes`)."""
-    if abs(a) <= COS_LIMIT and abs(b) <= COS_LIMIT:
+    if _in_cos_domain(a, b):
         return fast_cos(a) * fast_cos(b)
     return math.cos(a) * math.cos(b)
 
@@ -239,8 +243,8 @@ def cos_product_lanes(a, b, out, lo, hi):
     for i in range(lo, hi):
         out[i] = fast_cos(a[i]) * fast_cos(b[i])
     for i in range(lo, hi):
-        if not (abs(a[i]) <= COS_LIMIT and abs(b[i]) <= COS_LIMIT):
-            out[i] = math.cos(a[i]) * math.cos(b[i])
+        if not _in_cos_domain(a[i], b[i]):
+            out[i] = cos_product(a[i], b[i])
 
 
 @numba.njit(cache=True, error_model="numpy")

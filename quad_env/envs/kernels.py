@@ -56,8 +56,10 @@ from quad_env.plant import LaneDisturbance, RK4Work, advance
 from quad_env.vecmath import cos_product
 
 jit = numba.njit(cache=True, nogil=True, error_model="numpy")
-# Small per-drone helpers, inlined into the phases that call them.
-per_drone = numba.njit(cache=True, nogil=True, error_model="numpy")
+# Small per-drone helpers: plain compiled functions, which LLVM inlines into the phases' loops.
+# (Inlined by numba, inline="always", they put a reference-count increment and decrement of
+# every array they touch into each iteration, and those loops stayed scalar.)
+per_drone = jit
 
 SMOOTH_CLIP = 10.0  # |change of commanded acceleration| / smoothness_scale counted up to this
 RESYNC_STEPS = 50  # steps between fresh evaluations of the rotated sines of a random disturbance
@@ -536,15 +538,18 @@ def _expert_lanes(cp, pn, cfg, lanes, est, est_saved, reset, active, scr, lo, hi
 
 @jit
 def _fill_reference(cfg, lanes, scr, lo, hi, ahead=0):
-    """scr.reference of every drone: its reference at step k + ``ahead`` (k its current step) and
-    the next-sample rows one step later (both clipped to the table)."""
+    """scr.reference of every drone: its reference at step k + ``ahead`` (k its current step;
+    k itself while k < ``ahead``, where the delay compensation of :func:`_expert_input` does not
+    predict) and the next-sample rows one step later (both clipped to the table)."""
     last = cfg.ref_tables.shape[1] - 1
     for j in range(18):  # row by row: the lane rows are written contiguously
         for b in range(*lane_range(lo, hi)):
-            scr.reference[j, b] = cfg.ref_tables[lanes.reference[b], min(lanes.step[b] + ahead, last), j]
+            k = lanes.step[b]
+            scr.reference[j, b] = cfg.ref_tables[lanes.reference[b], min(k + ahead if k >= ahead else k, last), j]
     for j in range(12):  # (at the truncation step the command is never applied)
         for b in range(*lane_range(lo, hi)):
-            k_next = min(min(lanes.step[b] + ahead, last) + 1, last)
+            k = lanes.step[b]
+            k_next = min(min(k + ahead if k >= ahead else k, last) + 1, last)
             scr.reference[REF_NEXT + j, b] = cfg.ref_tables[lanes.reference[b], k_next, j]
 
 
@@ -581,16 +586,6 @@ def _expert_input(pn, cfg, lanes, scr, lo, hi):
         for b in range(lo, hi):
             if lanes.step[b] < delay:  # not all commands in flight are known: no prediction
                 X[j, b] = lanes.meas[j, b]
-    if delay > 0:
-        for b in range(lo, hi):
-            if lanes.step[b] < delay:
-                r = lanes.reference[b]
-                k = lanes.step[b]
-                last = cfg.ref_tables.shape[1] - 1
-                for j in range(18):
-                    scr.reference[j, b] = cfg.ref_tables[r, k, j]
-                for j in range(12):
-                    scr.reference[REF_NEXT + j, b] = cfg.ref_tables[r, min(k + 1, last), j]
     return X
 
 
