@@ -63,7 +63,11 @@ def control_lanes(cp, pn, X, ref, st, dt, U, S, singular, terms, lo, hi):
         _CHANNELS[type(cp)](cp, pn, X, ref, st, dt, U, S, singular, terms, lo, hi, 0, 6)
 
 
-@overload(control_lanes, inline="always", jit_options={"cache": True})
+# (Not inline="always": numba's IR inlining of this dispatch into the environments' expert
+# phases, whose records are read from an EnvData structref, dropped the stores of the loops
+# after it: the residual env's expert never wrote its command. A plain overload is a small
+# function that LLVM inlines.)
+@overload(control_lanes, jit_options={"cache": True})
 def _control_lanes(cp, pn, X, ref, st, dt, U, S, singular, terms, lo, hi):
     cls = getattr(cp, "instance_class", None)
     if cls in _KERNELS:
@@ -96,7 +100,7 @@ def control_channels(cp, pn, X, ref, st, dt, U, S, singular, terms, lo, hi, j0, 
     _CHANNELS[type(cp)](cp, pn, X, ref, st, dt, U, S, singular, terms, lo, hi, j0, j1)
 
 
-@overload(control_channels, inline="always", jit_options={"cache": True})
+@overload(control_channels, jit_options={"cache": True})
 def _control_channels(cp, pn, X, ref, st, dt, U, S, singular, terms, lo, hi, j0, j1):
     cls = getattr(cp, "instance_class", None)
     if cls not in _CHANNELS:

@@ -19,7 +19,8 @@ from __future__ import annotations
 import numba
 import numpy as np
 from numba import types
-from numba.extending import overload
+from numba.core import cgutils
+from numba.extending import intrinsic, models, overload, register_model
 
 
 @numba.njit(cache=True, nogil=True, inline="always")
@@ -163,3 +164,88 @@ def _copy_lanes(dst, src, lo, hi):
         _copy_field_range(dst[0], src[0], lo, hi)
         copy_lanes(dst[1:], src[1:], lo, hi)
     return impl
+
+
+# --------------------------------------------------------------------------------------
+# Borrowed records
+# --------------------------------------------------------------------------------------
+class BorrowedArray(types.Array):
+    """numba type of an array that numba does not reference-count (see :func:`borrowed`).
+
+    Its data model is the array's with an untyped pointer in place of the meminfo, so
+    numba emits no increment or decrement for it at all; views taken of it are ordinary
+    arrays with a NULL meminfo (skipped by the counting, as :func:`numba.carray`'s).
+    """
+
+    def __init__(self, dtype, ndim, layout, readonly=False, aligned=True):
+        super().__init__(dtype, ndim, layout, readonly=readonly, aligned=aligned,
+                         name=f"borrowed array({dtype}, {ndim}d, {layout})")
+
+
+@register_model(BorrowedArray)
+class _BorrowedArrayModel(models.StructModel):
+    def __init__(self, dmm, fe_type):
+        members = [
+            ("meminfo", types.voidptr),
+            ("parent", types.pyobject),
+            ("nitems", types.intp),
+            ("itemsize", types.intp),
+            ("data", types.CPointer(fe_type.dtype)),
+            ("shape", types.UniTuple(types.intp, fe_type.ndim)),
+            ("strides", types.UniTuple(types.intp, fe_type.ndim)),
+        ]
+        super().__init__(dmm, fe_type, members)
+
+
+def _borrowed_type(typ):
+    if isinstance(typ, types.Array):
+        return BorrowedArray(typ.dtype, typ.ndim, typ.layout, readonly=not typ.mutable, aligned=typ.aligned)
+    if isinstance(typ, types.BaseTuple):
+        items = [_borrowed_type(t) for t in typ.types]
+        if isinstance(typ, types.BaseNamedTuple):
+            if isinstance(typ, types.NamedUniTuple):
+                return types.NamedUniTuple(items[0], len(items), typ.instance_class)
+            return types.NamedTuple(items, typ.instance_class)
+        return types.Tuple(items)  # (a UniTuple when the items agree)
+    return typ
+
+
+def _borrow_value(context, builder, typ, borrowed_typ, value):
+    """``value`` of numba type ``typ`` as a value of ``borrowed_typ``: every array's meminfo NULL."""
+    if isinstance(typ, types.Array):
+        source = context.make_array(typ)(context, builder, value=value)
+        target = context.make_helper(builder, borrowed_typ)
+        for name in ("parent", "nitems", "itemsize", "data", "shape", "strides"):
+            setattr(target, name, getattr(source, name))
+        target.meminfo = cgutils.get_null_value(target.meminfo.type)
+        return target._getvalue()
+    if isinstance(typ, types.BaseTuple):
+        out = cgutils.get_null_value(context.get_value_type(borrowed_typ))
+        for i, (item_type, borrowed_item) in enumerate(zip(typ.types, borrowed_typ.types)):
+            item = builder.extract_value(value, i)
+            out = builder.insert_value(out, _borrow_value(context, builder, item_type, borrowed_item, item), i)
+        return out
+    context.nrt.incref(builder, typ, value)  # anything else keeps numba's reference counting
+    return value
+
+
+@intrinsic
+def borrowed(typingctx, record):
+    """``record`` (an array, or a tuple or NamedTuple of arrays, nested) with its arrays as
+    :class:`BorrowedArray`, which take no part in numba's reference counting.
+
+    numba counts references to every array a compiled function passes on: a record of
+    fifty arrays handed to a function that is not inlined costs fifty increments and
+    fifty decrements, about a microsecond per call, whatever the function does with them.
+    The environments' kernels pass their records to a dozen phases per call, and a single
+    environment steps one drone per call, so the counting dominated its step.
+
+    The caller owns the memory: the arrays must outlive every use of the borrowed record,
+    as the NumPy arrays that :class:`~quad_env.envs.batch.DroneBatch` holds outlive its
+    :class:`~quad_env.envs.kernels.EnvData`. A borrowed array must not be handed back to Python.
+    """
+    result = _borrowed_type(record)
+
+    def codegen(context, builder, signature, args):
+        return _borrow_value(context, builder, signature.args[0], signature.return_type, args[0])
+    return result(record), codegen

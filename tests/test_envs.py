@@ -427,7 +427,7 @@ def test_random_disturbance_applied_by_kernel_is_the_drawn_sum_of_sinusoids(per_
     select[i] = True
     for k in range(240):  # several re-synchronisations of the rotated sines
         lanes.step[i] = k
-        kernels._disturbances(b.config, lanes, b.scratch, select, 0, 3)
+        kernels._disturbances(b.data, select, 0, 3)
         times = k * 0.01 + (np.arange(substeps)[:, None] + np.array([0.0, 0.5, 1.0])) * h
         expected = d.values(times) * (times >= (onset or 0.0))[..., None]
         np.testing.assert_allclose(b.scratch.disturbance[..., i], expected, rtol=0, atol=1e-12)

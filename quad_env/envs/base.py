@@ -48,6 +48,21 @@ def check_action(action, shape: tuple) -> np.ndarray:
     return a
 
 
+class _DroneViews:
+    """Views of the one drone's entries in the batch's arrays, taken once (a step hands out copies)."""
+
+    def __init__(self, batch: DroneBatch):
+        out = batch.outputs
+        self.obs = out.obs[0]
+        self.error = batch.err[0]
+        self.control = batch.ctrl[0]
+        self.residual = batch.resacc[0]
+        self.expert_u = batch.uexp[0]
+        self.reward, self.terminated, self.truncated = out.reward, out.terminated, out.truncated
+        self.diverged, self.error_norm = out.diverged, out.error_norm
+        self.step = batch.step_count
+
+
 class QuadEnvBase(gym.Env):
     """Common implementation of QuadTracking-v0 and QuadTrackingResidual-v0 (see those)."""
 
@@ -67,6 +82,10 @@ class QuadEnvBase(gym.Env):
         self._action = np.zeros((1, 6))
         self._renderer = None
         self._path: list = []
+        self._views = _DroneViews(self._batch)
+        self._dt = float(self.params.dt)
+        self._action_size = self.params.action_size
+        self._action_row = self._action[0, :self._action_size]
 
     # ----------------------------------------------------------------------------------
     @property
@@ -95,18 +114,17 @@ class QuadEnvBase(gym.Env):
 
     # ----------------------------------------------------------------------------------
     def _info(self, expert_u: np.ndarray | None) -> dict:
-        b = self._batch
-        err = b.err[0].copy()
+        v = self._views
         info = {
-            "error": err,
-            "error_norm": float(np.sqrt(np.einsum("ij,ij->i", b.err, b.err))[0]),  # as the vector env
-            "control": b.ctrl[0].copy(),
-            "diverged": bool(b.diverged[0]),
-            "time": float(b.step_count[0] * self.params.dt),
+            "error": v.error.copy(),
+            "error_norm": float(v.error_norm[0]),  # computed by the kernel, as for the vector env
+            "control": v.control.copy(),
+            "diverged": bool(v.diverged[0]),
+            "time": int(v.step[0]) * self._dt,
         }
         if self.residual:
             info["expert_control"] = expert_u
-            info["residual_acceleration"] = b.resacc[0].copy()
+            info["residual_acceleration"] = v.residual.copy()
         return info
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
@@ -128,19 +146,26 @@ class QuadEnvBase(gym.Env):
     def step(self, action):
         if self._over:
             raise RuntimeError("the episode is over (terminated, truncated or never started): call reset()")
-        a = check_action(action, (self.params.action_size,))
+        n = self._action_size
+        if type(action) is np.ndarray and action.shape == (n,) and action.dtype.kind == "f":
+            # the common case, checked in Python floats (a microsecond)
+            if not math.isfinite(sum(action.tolist())):
+                check_action(action, (n,))  # raises, naming the entry
+            self._action_row[:] = action
+        else:
+            self._action_row[:] = check_action(action, (n,))
         b = self._batch
-        self._action[0, :a.shape[0]] = a
-        expert_u = b.uexp[0].copy() if self.residual else None
+        v = self._views
+        expert_u = v.expert_u.copy() if self.residual else None
         b.step(self._action)
-        terminated = bool(b.terminated[0])
-        truncated = bool(b.truncated[0])
+        terminated = bool(v.terminated[0])
+        truncated = bool(v.truncated[0])
         self._over = terminated or truncated
         if self.render_mode is not None:
             self._path.append(b.x[0, :3].copy())
             if self.render_mode == "human" and (b.step_count[0] % 10 == 0 or self._over):
                 self.render()
-        return b.obs[0].copy(), float(b.reward[0]), terminated, truncated, self._info(expert_u)
+        return v.obs.copy(), float(v.reward[0]), terminated, truncated, self._info(expert_u)
 
     # ----------------------------------------------------------------------------------
     def render(self):

@@ -11,6 +11,7 @@ callers copy what they hand out. The properties give drone-major views ((N, 12),
 
 from __future__ import annotations
 
+import numba
 import numpy as np
 
 from controllers.kernels import REF_ROWS, model_terms
@@ -64,7 +65,8 @@ class DroneBatch:
         self.outputs = kernels.EnvOutputs(
             obs=np.zeros((n, params.obs_size), dtype=np.float32), reward=np.zeros(n),
             terminated=np.zeros(n, dtype=np.bool_), truncated=np.zeros(n, dtype=np.bool_),
-            diverged=np.zeros(n, dtype=np.bool_), error=np.zeros((6, w)), control=np.zeros((6, w)),
+            diverged=np.zeros(n, dtype=np.bool_), error=np.zeros((6, w)),
+            error_norm=np.zeros(n), control=np.zeros((6, w)),
             residual=np.zeros((6, w)))
         self.scratch = kernels.EnvScratch(
             command=np.zeros((6, w)), held=np.zeros((n_held, w)), work=rk4_work(n_state, w),
@@ -94,6 +96,7 @@ class DroneBatch:
         self.data = kernels.make_env_data(self.config, self.expert_record, self.nominal, self.lanes,
                                           self.expert_state, self.expert_saved, self.outputs, self.scratch)
         self.block = block_size(n) if self.parallel else max(1, n)
+        self._serial = None
         self.n_blocks = -(-n // self.block)
 
     # ----------------------------------------------------------------------------------
@@ -126,14 +129,33 @@ class DroneBatch:
 
     def run(self, reset: np.ndarray | None = None, active: np.ndarray | None = None, action=None) -> None:
         """One compiled call: reset the drones of ``reset``, step those of ``active`` with
-        ``action`` (N, 6) float64 (the kernel clips it to [-1, 1]); the others are left as they are."""
+        ``action`` (N, 6) float64 (the kernel clips it to [-1, 1]); the others are left as they are.
+
+        ``reset`` and ``active`` are (N,) bool arrays, ``action`` a C-contiguous (N, 6) float64
+        array (the environments' own buffers): the serial call goes straight to the kernel
+        compiled for those types (:meth:`_serial_kernel`)."""
         reset = self._none if reset is None else reset
         active = self._none if active is None else active
         action = self._no_action if action is None else action
         if self.parallel:
             run_blocks(kernels.env_blocks, self.n_blocks, self.block, reset, active, action, self.data)
         else:
-            kernels.env_blocks(0, self.n_blocks, self.block, reset, active, action, self.data)
+            if self._serial is None:
+                self._serial = self._serial_kernel(reset, active, action)
+            self._serial(0, self.n_blocks, self.block, reset, active, action, self.data)
+
+    def _serial_kernel(self, reset, active, action):
+        """:func:`kernels.env_blocks` compiled for this batch's argument types, called without
+        the dispatcher.
+
+        numba's dispatcher types every argument of every call (about 1.5 us here, an eighth
+        of a single environment's step); a batch always passes the same types, so the
+        compiled entry point is looked up once. The dispatcher is kept if it is not found.
+        """
+        args = (0, 0, self.block, reset, active, action, self.data)
+        kernels.env_blocks(*args)  # compiles or loads the kernel for these types; runs no block
+        compiled = kernels.env_blocks.overloads.get(tuple(numba.typeof(a) for a in args))
+        return kernels.env_blocks if compiled is None else compiled.entry_point
 
     def reset_rows(self, mask: np.ndarray | None = None) -> None:
         """Reset the drones in ``mask`` (all when None); their episodes must have been written."""
@@ -194,6 +216,11 @@ class DroneBatch:
     @property
     def diverged(self) -> np.ndarray:
         return self.outputs.diverged
+
+    @property
+    def error_norm(self) -> np.ndarray:
+        """(N,) Euclidean norm of the tracking error after the last call (a view)."""
+        return self.outputs.error_norm
 
     @property
     def step_count(self) -> np.ndarray:

@@ -49,7 +49,7 @@ from quad_env.envs.core import (
     OBS_SLIDING,
 )
 from quad_env.envs.noise import counter_uniform, inverse_normal_cdf
-from quad_env.lanes import copy_lane, copy_lanes, lane_range, zero_lanes
+from quad_env.lanes import borrowed, copy_lane, copy_lanes, lane_range, zero_lanes
 from quad_env.model import SINGULAR_TOLERANCE, input_gain_lane
 from quad_env.params import PlantParams
 from quad_env.plant import LaneDisturbance, RK4Work, advance
@@ -99,6 +99,7 @@ class EnvOutputs(NamedTuple):
     truncated: np.ndarray   #: (N,) bool
     diverged: np.ndarray    #: (N,) bool
     error: np.ndarray       #: (6, N) true tracking error after the step
+    error_norm: np.ndarray  #: (N,) its Euclidean norm
     control: np.ndarray     #: (6, N) the u applied to the plant
     residual: np.ndarray    #: (6, N) residual_scale * action (the agent's acceleration)
 
@@ -168,7 +169,8 @@ structref.define_proxy(EnvData, EnvDataType, ["config", "expert", "nominal", "la
 @numba.njit(cache=True)
 def make_env_data(config, expert, nominal, lanes, expert_state, expert_saved, outputs, scratch):
     """The :class:`EnvData` of these records (built in compiled code, so that numba types it once)."""
-    return EnvData(config, expert, nominal, lanes, expert_state, expert_saved, outputs, scratch)
+    return EnvData(borrowed(config), borrowed(expert), borrowed(nominal), borrowed(lanes), borrowed(expert_state),
+                   borrowed(expert_saved), borrowed(outputs), borrowed(scratch))
 
 
 # --------------------------------------------------------------------------------------
@@ -192,10 +194,11 @@ def _stepped(reset, active, b):
 
 
 @jit
-def _measure(cfg, lanes, select, lo, hi):
+def _measure(data, select, lo, hi):
     """meas = x + std * n(key, k) with k each drone's current step (counter-based normals,
     :mod:`quad_env.envs.noise`), or meas = x; then tilt = cos(phi) cos(theta) of it. For the
     drones with ``select[b]``."""
+    cfg, lanes = data.config, data.lanes
     for j in range(12):
         std = cfg.noise_std[j]
         for b in range(*lane_range(lo, hi)):
@@ -216,7 +219,7 @@ def _measure(cfg, lanes, select, lo, hi):
 
 
 @jit
-def _disturbances(cfg, lanes, scr, select, lo, hi):
+def _disturbances(data, select, lo, hi):
     """delta at t_k + q h + {0, h/2, h} (k each drone's step) into scr.disturbance: the shared
     table, or each drone's sum of sinusoids ``offset + sum_m a_m sin(w_m t + phi_m)``, zero
     before its onset, for the drones with ``select[b]``.
@@ -227,6 +230,7 @@ def _disturbances(cfg, lanes, scr, select, lo, hi):
     so rounding never accumulates over more than that. (A drone whose six channels are
     equal has six equal rows, so every channel is computed alike.)
     """
+    cfg, lanes, scr = data.config, data.lanes, data.scratch
     d = scr.disturbance
     n_sub = d.shape[0]
     if not cfg.random_disturbance:
@@ -306,9 +310,10 @@ def _count_action(lanes, scr, j, b, a, acmd, smoothness):
 
 
 @jit
-def _commands(cfg, pn, lanes, action, out, scr, reset, active, lo, hi):
+def _commands(data, action, reset, active, lo, hi):
     """Phase 1 of the stepped drones: commanded acceleration (expert + residual, or the agent's),
     u through the nominal G^-1 at the measured attitude, and the action-delay buffer."""
+    cfg, pn, lanes, out, scr = data.config, data.nominal, data.lanes, data.outputs, data.scratch
     for b in range(*lane_range(lo, hi)):
         if _stepped(reset, active, b):
             scr.bad[b] = lanes.status[b] != 0 or abs(lanes.tilt[b]) < SINGULAR_TOLERANCE
@@ -340,12 +345,13 @@ def _commands(cfg, pn, lanes, action, out, scr, reset, active, lo, hi):
 
 
 @jit
-def _rotor_commands(cfg, lanes, action, out, scr, reset, active, lo, hi):
+def _rotor_commands(data, action, reset, active, lo, hi):
     """Phase 1 on the rotor plant: the tracking env's rotor commands ``offset + scale a``
     (the plant clips them to [0, w_max]), or the residual env's residual virtual accelerations
     ``residual_scale a`` (into ``out.residual``; :func:`rotor_expert_command` then runs the
     expert with them). The smoothness term counts the change of the normalised rotor command
     (tracking) or of the total virtual acceleration, expert plus residual (residual env)."""
+    cfg, lanes, out, scr = data.config, data.lanes, data.outputs, data.scratch
     for b in range(*lane_range(lo, hi)):
         if _stepped(reset, active, b):
             scr.bad[b] = lanes.status[b] != 0
@@ -376,9 +382,10 @@ def _rotor_commands(cfg, lanes, action, out, scr, reset, active, lo, hi):
 
 
 @jit
-def _delay_and_apply(cfg, lanes, out, scr, reset, active, lo, hi):
+def _delay_and_apply(data, reset, active, lo, hi):
     """The action-delay ring buffer of D + 1 commands (the first command is held until k = D),
     then ``out.control``: the command applied to the plant."""
+    cfg, lanes, out, scr = data.config, data.lanes, data.outputs, data.scratch
     delay = cfg.delay
     if delay > 0:
         for j in range(6):
@@ -397,9 +404,10 @@ def _delay_and_apply(cfg, lanes, out, scr, reset, active, lo, hi):
 
 
 @jit
-def _after_plant(cfg, lanes, out, scr, reset, active, lo, hi):
+def _after_plant(data, reset, active, lo, hi):
     """Phase 2 of the stepped drones, after the plant: divergence (back to the last state),
     the step count, the safe box and the reward's error terms; then the measurement."""
+    cfg, lanes, out, scr = data.config, data.lanes, data.outputs, data.scratch
     for b in range(*lane_range(lo, hi)):
         if not _stepped(reset, active, b):
             continue
@@ -448,10 +456,11 @@ def _after_plant(cfg, lanes, out, scr, reset, active, lo, hi):
 
 
 @jit
-def _observe(cfg, lanes, out, scr, reset, active, lo, hi):
+def _observe(data, reset, active, lo, hi):
     """Phase 4: the observation rows (layout OBS_* of quad_env.envs.core), clipped, the divergence
     penalty and the flags of the reset and stepped drones. The sliding variable of an ARPTNSMC
     expert is the s of (15) it just computed and is reused."""
+    cfg, lanes, out, scr = data.config, data.lanes, data.outputs, data.scratch
     clip = cfg.obs_clip
     obs = out.obs
     reuse = cfg.residual and cfg.reuse_sliding
@@ -490,6 +499,10 @@ def _observe(cfg, lanes, out, scr, reset, active, lo, hi):
     for b in range(*lane_range(lo, hi)):
         if not (reset[b] or active[b]):
             continue
+        norm = 0.0
+        for j in range(6):
+            norm += out.error[j, b] * out.error[j, b]
+        out.error_norm[b] = math.sqrt(norm)
         bad = scr.bad[b]
         if bad:
             out.reward[b] -= cfg.reward.divergence
@@ -503,14 +516,16 @@ def _observe(cfg, lanes, out, scr, reset, active, lo, hi):
 # The expert (residual environment)
 # --------------------------------------------------------------------------------------
 @jit
-def _expert_lanes(cp, pn, cfg, lanes, est, est_saved, reset, active, scr, lo, hi):
+def _expert_lanes(data, reset, active, lo, hi):
     """The expert's command on the new measurements of the reset and stepped drones.
 
     Its state is saved first and put back where its result is not used: drones left as
     they are, drones that went bad earlier in the step (their command and acceleration are
     kept) and drones where G is singular at the measurement (their command is zeroed).
     """
-    _fill_reference(cfg, lanes, scr, lo, hi)
+    cp, pn, cfg, lanes, scr = data.expert, data.nominal, data.config, data.lanes, data.scratch
+    est, est_saved = data.expert_state, data.expert_saved
+    _fill_reference(data, lo, hi)
     for b in range(lo, hi):
         if reset[b]:
             zero_lanes(est, b, b + 1)
@@ -537,10 +552,11 @@ def _expert_lanes(cp, pn, cfg, lanes, est, est_saved, reset, active, scr, lo, hi
 
 
 @jit
-def _fill_reference(cfg, lanes, scr, lo, hi, ahead=0):
+def _fill_reference(data, lo, hi, ahead=0):
     """scr.reference of every drone: its reference at step k + ``ahead`` (k its current step;
     k itself while k < ``ahead``, where the delay compensation of :func:`_expert_input` does not
     predict) and the next-sample rows one step later (both clipped to the table)."""
+    cfg, lanes, scr = data.config, data.lanes, data.scratch
     last = cfg.ref_tables.shape[1] - 1
     for j in range(18):  # row by row: the lane rows are written contiguously
         for b in range(*lane_range(lo, hi)):
@@ -554,7 +570,7 @@ def _fill_reference(cfg, lanes, scr, lo, hi, ahead=0):
 
 
 @jit
-def _expert_input(pn, cfg, lanes, scr, lo, hi):
+def _expert_input(data, lo, hi):
     """The state the rotor expert acts on, and the reference rows it tracks (into scr.reference).
 
     Without ``delay_compensation``: the measurement and the reference at t_k. With it (and an
@@ -565,11 +581,12 @@ def _expert_input(pn, cfg, lanes, scr, lo, hi):
     a Smith predictor. In the first D steps, whose commands are not all known yet, it acts on
     the measurement. Returns the state lanes to use.
     """
+    pn, cfg, lanes, scr = data.nominal, data.config, data.lanes, data.scratch
     delay = cfg.delay
     if not cfg.predict or delay == 0:
-        _fill_reference(cfg, lanes, scr, lo, hi)
+        _fill_reference(data, lo, hi)
         return lanes.meas
-    _fill_reference(cfg, lanes, scr, lo, hi, delay)
+    _fill_reference(data, lo, hi, delay)
     X = scr.predicted
     for j in range(X.shape[0]):
         for b in range(lo, hi):
@@ -590,12 +607,14 @@ def _expert_input(pn, cfg, lanes, scr, lo, hi):
 
 
 @jit
-def _rotor_expert_observe(cp, pn, cfg, lanes, est, est_saved, reset, active, scr, lo, hi):
+def _rotor_expert_observe(data, reset, active, lo, hi):
     """Phase 3 on the rotor plant: the expert's virtual accelerations at the new measurement
     without a residual (``est.virtual``, :data:`controllers.cascade.RESIDUAL_DOC`), for the
     observation. A dry run: the expert's state is put back afterwards, and phase 1 of the
     next step runs it for real, with the residual."""
-    X = _expert_input(pn, cfg, lanes, scr, lo, hi)
+    cp, pn, cfg, lanes, scr = data.expert, data.nominal, data.config, data.lanes, data.scratch
+    est, est_saved = data.expert_state, data.expert_saved
+    X = _expert_input(data, lo, hi)
     for b in range(lo, hi):
         if reset[b]:
             zero_lanes(est, b, b + 1)
@@ -617,12 +636,14 @@ def _rotor_expert_observe(cp, pn, cfg, lanes, est, est_saved, reset, active, scr
 
 
 @jit
-def _rotor_expert_command(cp, pn, cfg, lanes, est, est_saved, out, reset, active, scr, lo, hi):
+def _rotor_expert_command(data, reset, active, lo, hi):
     """Phase 1 of the residual env on the rotor plant: the expert at the measurement of t_k with
     the residual ``out.residual`` added to its virtual accelerations; its rotor commands (and
     saturation flag) are the command of the period. Drones that do not step keep their state.
     (With ``delay_compensation`` it acts on the predicted state, :func:`_expert_input`.)"""
-    X = _expert_input(pn, cfg, lanes, scr, lo, hi)
+    cp, pn, cfg, out, scr = data.expert, data.nominal, data.config, data.outputs, data.scratch
+    est, est_saved = data.expert_state, data.expert_saved
+    X = _expert_input(data, lo, hi)
     for b in range(lo, hi):
         copy_lane(est_saved, est, b)
         stepped = _stepped(reset, active, b)
@@ -647,44 +668,53 @@ def _is_rotor_plant(plant) -> bool:
     return getattr(plant, "instance_class", None) is RotorParams
 
 
-def expert_phase(plant, cp, pn, cfg, lanes, est, est_saved, reset, active, scr, lo, hi):
+def _field(data, name):
+    """The numba type of field ``name`` of an :class:`EnvData` type (``lanes.plant``: of the
+    plant record in its DroneLanes)."""
+    if name == "lanes.plant":
+        lanes = data.field_dict["lanes"]
+        return lanes.types[lanes.fields.index("plant")]
+    return data.field_dict[name]
+
+
+def expert_phase(data, reset, active, lo, hi):
     """Phase 3: the expert (nothing for the tracking environment's :class:`NoExpert`; the dry
     run of :func:`_rotor_expert_observe` on the rotor plant)."""
 
 
 @overload(expert_phase, jit_options={"cache": True})
-def _expert_phase(plant, cp, pn, cfg, lanes, est, est_saved, reset, active, scr, lo, hi):
-    if getattr(cp, "instance_class", None) is NoExpert:
-        return lambda plant, cp, pn, cfg, lanes, est, est_saved, reset, active, scr, lo, hi: None
-    if _is_rotor_plant(plant):
-        def rotor_impl(plant, cp, pn, cfg, lanes, est, est_saved, reset, active, scr, lo, hi):
-            _rotor_expert_observe(cp, pn, cfg, lanes, est, est_saved, reset, active, scr, lo, hi)
+def _expert_phase(data, reset, active, lo, hi):
+    if getattr(_field(data, "expert"), "instance_class", None) is NoExpert:
+        return lambda data, reset, active, lo, hi: None
+    if _is_rotor_plant(_field(data, "lanes.plant")):
+        def rotor_impl(data, reset, active, lo, hi):
+            _rotor_expert_observe(data, reset, active, lo, hi)
         return rotor_impl
 
-    def impl(plant, cp, pn, cfg, lanes, est, est_saved, reset, active, scr, lo, hi):
-        _expert_lanes(cp, pn, cfg, lanes, est, est_saved, reset, active, scr, lo, hi)
+    def impl(data, reset, active, lo, hi):
+        _expert_lanes(data, reset, active, lo, hi)
     return impl
 
 
-def command_phase(plant, cp, pn, cfg, lanes, est, est_saved, action, out, scr, reset, active, lo, hi):
+def command_phase(data, action, reset, active, lo, hi):
     """Phase 1: the commands of the stepped drones (:func:`_commands` on model (5);
     :func:`_rotor_commands`, then the expert with the residual, on the rotor plant)."""
 
 
 @overload(command_phase, jit_options={"cache": True})
-def _command_phase(plant, cp, pn, cfg, lanes, est, est_saved, action, out, scr, reset, active, lo, hi):
-    if not _is_rotor_plant(plant):
-        def impl(plant, cp, pn, cfg, lanes, est, est_saved, action, out, scr, reset, active, lo, hi):
-            _commands(cfg, pn, lanes, action, out, scr, reset, active, lo, hi)
+def _command_phase(data, action, reset, active, lo, hi):
+    if not _is_rotor_plant(_field(data, "lanes.plant")):
+        def impl(data, action, reset, active, lo, hi):
+            _commands(data, action, reset, active, lo, hi)
         return impl
-    if getattr(cp, "instance_class", None) is NoExpert:
-        def tracking_impl(plant, cp, pn, cfg, lanes, est, est_saved, action, out, scr, reset, active, lo, hi):
-            _rotor_commands(cfg, lanes, action, out, scr, reset, active, lo, hi)
+    if getattr(_field(data, "expert"), "instance_class", None) is NoExpert:
+        def tracking_impl(data, action, reset, active, lo, hi):
+            _rotor_commands(data, action, reset, active, lo, hi)
         return tracking_impl
 
-    def residual_impl(plant, cp, pn, cfg, lanes, est, est_saved, action, out, scr, reset, active, lo, hi):
-        _rotor_commands(cfg, lanes, action, out, scr, reset, active, lo, hi)
-        _rotor_expert_command(cp, pn, cfg, lanes, est, est_saved, out, reset, active, scr, lo, hi)
+    def residual_impl(data, action, reset, active, lo, hi):
+        _rotor_commands(data, action, reset, active, lo, hi)
+        _rotor_expert_command(data, reset, active, lo, hi)
     return residual_impl
 
 
@@ -692,27 +722,31 @@ def _command_phase(plant, cp, pn, cfg, lanes, est, est_saved, action, out, scr, 
 # The call
 # --------------------------------------------------------------------------------------
 @jit
-def env_block(lo, hi, reset, active, cfg, cp, pn, lanes, est, est_saved, action, out, scr):
+def env_block(data, reset, active, action, lo, hi):
     """Reset (``reset``) or step (``active``) the drones lo..hi of the batch (module docstring).
 
     Every phase loops over the drones per row (state component, channel), the layout of the
     lane arrays, so that consecutive drones touch consecutive memory and the loops vectorise.
+    The phases take ``data`` (:class:`EnvData`, one pointer) and read the records they use
+    from it: handed the records themselves, a call copies every field of every record (about
+    a thousand values) whatever the phase reads, which made up a third of a single drone's step.
     """
+    cfg, lanes, out, scr = data.config, data.lanes, data.outputs, data.scratch
     # 1. resets, commands and the disturbance of the period
     for b in range(*lane_range(lo, hi)):
         scr.bad[b] = False
         scr.expert_ran[b] = False
         if reset[b]:
             _reset_lane(cfg, lanes, out, b)
-    _measure(cfg, lanes, reset, lo, hi)
-    command_phase(lanes.plant, cp, pn, cfg, lanes, est, est_saved, action, out, scr, reset, active, lo, hi)
-    _delay_and_apply(cfg, lanes, out, scr, reset, active, lo, hi)
+    _measure(data, reset, lo, hi)
+    command_phase(data, action, reset, active, lo, hi)
+    _delay_and_apply(data, reset, active, lo, hi)
     for b in range(*lane_range(lo, hi)):
         scr.stepped[b] = _stepped(reset, active, b)
         if not scr.stepped[b]:
             for j in range(6):
                 scr.command[j, b] = 0.0
-    _disturbances(cfg, lanes, scr, scr.stepped, lo, hi)
+    _disturbances(data, scr.stepped, lo, hi)
     # 2. the plant, for the stepped drones (the others are put back), and what follows it
     n_state = lanes.x.shape[0]
     for j in range(n_state):
@@ -724,16 +758,16 @@ def env_block(lo, hi, reset, active, cfg, cp, pn, lanes, est, est_saved, action,
         for b in range(*lane_range(lo, hi)):
             if not scr.stepped[b]:
                 lanes.x[j, b] = scr.last[j, b]
-    _after_plant(cfg, lanes, out, scr, reset, active, lo, hi)
-    _measure(cfg, lanes, scr.stepped, lo, hi)
+    _after_plant(data, reset, active, lo, hi)
+    _measure(data, scr.stepped, lo, hi)
     if not cfg.residual:
         for b in range(*lane_range(lo, hi)):
             if scr.stepped[b] and not scr.bad[b] and abs(lanes.tilt[b]) < SINGULAR_TOLERANCE:
                 scr.bad[b] = True
     # 3. the expert's next command on the new measurements
-    expert_phase(lanes.plant, cp, pn, cfg, lanes, est, est_saved, reset, active, scr, lo, hi)
+    expert_phase(data, reset, active, lo, hi)
     # 4. observation and flags
-    _observe(cfg, lanes, out, scr, reset, active, lo, hi)
+    _observe(data, reset, active, lo, hi)
 
 
 @jit
@@ -743,5 +777,4 @@ def env_blocks(first_block, end_block, block, reset, active, action, data):
     :func:`quad_env.parallel.run_blocks`."""
     n = reset.shape[0]  # (the lane arrays may be wider: DroneBatch.width)
     for ib in range(first_block, end_block):
-        env_block(ib * block, min(n, (ib + 1) * block), reset, active, data.config, data.expert, data.nominal,
-                  data.lanes, data.expert_state, data.expert_saved, action, data.outputs, data.scratch)
+        env_block(data, reset, active, action, ib * block, min(n, (ib + 1) * block))

@@ -112,7 +112,7 @@ class _QuadVectorBase(VectorEnv):
         err = b.err.copy()
         info = {
             "error": err,
-            "error_norm": np.sqrt(np.einsum("ij,ij->i", err, err)),
+            "error_norm": b.error_norm.copy(),
             "control": b.ctrl.copy(),
             "diverged": b.diverged.copy(),
             "time": b.step_count * self.params.dt,
