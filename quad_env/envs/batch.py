@@ -65,9 +65,9 @@ class DroneBatch:
         self.outputs = kernels.EnvOutputs(
             obs=np.zeros((n, params.obs_size), dtype=np.float32), reward=np.zeros(n),
             terminated=np.zeros(n, dtype=np.bool_), truncated=np.zeros(n, dtype=np.bool_),
-            diverged=np.zeros(n, dtype=np.bool_), error=np.zeros((6, w)),
-            error_norm=np.zeros(n), control=np.zeros((6, w)),
-            residual=np.zeros((6, w)))
+            diverged=np.zeros(n, dtype=np.bool_), error=np.zeros((n, 6)),
+            error_norm=np.zeros(n), control=np.zeros((n, 6)),
+            residual=np.zeros((n, 6)))
         self.scratch = kernels.EnvScratch(
             command=np.zeros((6, w)), held=np.zeros((n_held, w)), work=rk4_work(n_state, w),
             last=np.zeros((n_state, w)),
@@ -184,18 +184,18 @@ class DroneBatch:
     @property
     def err(self) -> np.ndarray:
         """(N, 6) true tracking error after the last call (a view)."""
-        return self.outputs.error[:, :self.n].T
+        return self.outputs.error
 
     @property
     def ctrl(self) -> np.ndarray:
         """(N, 6) the u applied to the plant in the last step, (N, 4) rotor-speed commands on the
         rotor plant (a view)."""
-        return self.outputs.control[:self.control_size, :self.n].T
+        return self.outputs.control[:, :self.control_size]
 
     @property
     def resacc(self) -> np.ndarray:
         """(N, 6) residual_scale * action of the last step (a view)."""
-        return self.outputs.residual[:, :self.n].T
+        return self.outputs.residual
 
     @property
     def obs(self) -> np.ndarray:

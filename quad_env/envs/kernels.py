@@ -98,10 +98,10 @@ class EnvOutputs(NamedTuple):
     terminated: np.ndarray  #: (N,) bool
     truncated: np.ndarray   #: (N,) bool
     diverged: np.ndarray    #: (N,) bool
-    error: np.ndarray       #: (6, N) true tracking error after the step
+    error: np.ndarray       #: (N, 6) true tracking error after the step (drone-major, as handed out)
     error_norm: np.ndarray  #: (N,) its Euclidean norm
-    control: np.ndarray     #: (6, N) the u applied to the plant
-    residual: np.ndarray    #: (6, N) residual_scale * action (the agent's acceleration)
+    control: np.ndarray     #: (N, 6) the u applied to the plant
+    residual: np.ndarray    #: (N, 6) residual_scale * action (the agent's acceleration)
 
 
 class EnvScratch(NamedTuple):
@@ -286,14 +286,14 @@ def _reset_lane(cfg, lanes, out, b):
         lanes.action_prev[j, b] = 0.0
         lanes.expert_u[j, b] = 0.0
         lanes.expert_acc[j, b] = 0.0
-        out.control[j, b] = 0.0
-        out.residual[j, b] = 0.0
+        out.control[b, j] = 0.0
+        out.residual[b, j] = 0.0
     for r in range(lanes.delay_buffer.shape[0]):
         for j in range(6):
             lanes.delay_buffer[r, j, b] = 0.0
     r = lanes.reference[b]
     for j in range(6):
-        out.error[j, b] = lanes.x[j, b] - cfg.ref_tables[r, 0, j]
+        out.error[b, j] = lanes.x[j, b] - cfg.ref_tables[r, 0, j]
     out.reward[b] = 0.0
 
 
@@ -339,7 +339,7 @@ def _commands(data, action, reset, active, lo, hi):
             else:
                 acmd = offset + res
                 u = acmd / gj
-            out.residual[j, b] = res
+            out.residual[b, j] = res
             _count_action(lanes, scr, j, b, a, acmd, smoothness)
             scr.command[j, b] = u
 
@@ -368,10 +368,10 @@ def _rotor_commands(data, action, reset, active, lo, hi):
             res = scale * a
             if cfg.residual:
                 acmd = lanes.expert_acc[j, b] + res
-                out.residual[j, b] = res
+                out.residual[b, j] = res
             else:
                 acmd = a
-                out.residual[j, b] = 0.0
+                out.residual[b, j] = 0.0
                 scr.command[j, b] = offset + res
             _count_action(lanes, scr, j, b, a, acmd, smoothness)
     if not cfg.residual:
@@ -400,7 +400,7 @@ def _delay_and_apply(data, reset, active, lo, hi):
     for j in range(6):
         for b in range(*lane_range(lo, hi)):
             if _stepped(reset, active, b):
-                out.control[j, b] = scr.command[j, b]
+                out.control[b, j] = scr.command[j, b]
 
 
 @jit
@@ -438,7 +438,7 @@ def _after_plant(data, reset, active, lo, hi):
                 scr.bad[b] = True
             e *= tracked
             de *= tracked
-            out.error[j, b] = e
+            out.error[b, j] = e
             ec = _clip(e, lim)
             dc = _clip(de, 2.0 * vlim)
             if j < 3:
@@ -501,7 +501,7 @@ def _observe(data, reset, active, lo, hi):
             continue
         norm = 0.0
         for j in range(6):
-            norm += out.error[j, b] * out.error[j, b]
+            norm += out.error[b, j] * out.error[b, j]
         out.error_norm[b] = math.sqrt(norm)
         bad = scr.bad[b]
         if bad:
@@ -648,7 +648,7 @@ def _rotor_expert_command(data, reset, active, lo, hi):
         copy_lane(est_saved, est, b)
         stepped = _stepped(reset, active, b)
         for j in range(6):
-            est.residual[j, b] = out.residual[j, b] if stepped else 0.0
+            est.residual[j, b] = out.residual[b, j] if stepped else 0.0
     control_lanes(cp, pn.body, X, scr.reference, est, cfg.dt, scr.expert_u, scr.sliding, scr.singular,
                   scr.terms, lo, hi)
     for b in range(lo, hi):

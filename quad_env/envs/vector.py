@@ -28,6 +28,7 @@ Episodes are truncated after ``duration`` seconds or ``max_episode_steps`` steps
 
 from __future__ import annotations
 
+import math
 from typing import Any
 
 import numpy as np
@@ -165,6 +166,13 @@ class _QuadVectorBase(VectorEnv):
 
     def _check_actions(self, actions) -> None:
         k = self.params.action_size
+        if type(actions) is np.ndarray and actions.shape == (self.num_envs, k) and actions.dtype.kind == "f":
+            # the common case: one copy, and one sum that is finite when every entry is
+            # (an overflowing sum of finite entries takes the full check below)
+            target = self._action[:, :k]
+            np.copyto(target, actions)
+            if math.isfinite(float(target.sum())):
+                return
         try:
             a = np.asarray(actions, dtype=np.float64)
         except (TypeError, ValueError):
