@@ -668,13 +668,13 @@ def _is_rotor_plant(plant) -> bool:
     return getattr(plant, "instance_class", None) is RotorParams
 
 
-def _field(data, name):
-    """The numba type of field ``name`` of an :class:`EnvData` type (``lanes.plant``: of the
-    plant record in its DroneLanes)."""
-    if name == "lanes.plant":
-        lanes = data.field_dict["lanes"]
-        return lanes.types[lanes.fields.index("plant")]
-    return data.field_dict[name]
+def _field(data, path):
+    """The numba type of the field at ``path`` ("expert", "lanes.plant", ...) of an
+    :class:`EnvData` type: fields of the structref, then of the records in it."""
+    typ = data
+    for name in path.split("."):
+        typ = typ.field_dict[name] if isinstance(typ, types.StructRef) else typ.types[typ.fields.index(name)]
+    return typ
 
 
 def expert_phase(data, reset, active, lo, hi):
