@@ -249,3 +249,46 @@ def borrowed(typingctx, record):
     def codegen(context, builder, signature, args):
         return _borrow_value(context, builder, signature.args[0], signature.return_type, args[0])
     return result(record), codegen
+
+
+def _shift_value(context, builder, typ, value, offset):
+    """``value`` (a borrowed record) with every array's data pointer moved back by ``offset``
+    columns of its last axis."""
+    if isinstance(typ, BorrowedArray):
+        array = context.make_helper(builder, typ, value=value)
+        stride = builder.extract_value(array.strides, typ.ndim - 1)
+        start = builder.bitcast(array.data, cgutils.voidptr_t)
+        moved = builder.gep(start, [builder.neg(builder.mul(offset, stride))])
+        array.data = builder.bitcast(moved, array.data.type)
+        return array._getvalue()
+    out = value
+    for i, item_type in enumerate(typ.types):
+        out = builder.insert_value(out, _shift_value(context, builder, item_type,
+                                                     builder.extract_value(value, i), offset), i)
+    return out
+
+
+def _shiftable(typ) -> bool:
+    if isinstance(typ, BorrowedArray):
+        return True
+    return isinstance(typ, types.BaseTuple) and all(_shiftable(t) for t in typ.types)
+
+
+@intrinsic
+def shifted(typingctx, record, offset):
+    """A borrowed ``record`` (:func:`borrowed`) addressed from drone ``offset`` on: column
+    ``b`` of each of its arrays is column ``b - offset`` of the original.
+
+    The environments' scratch lanes are one block wide and shared by the blocks a thread
+    runs: shifted to the block's first drone, the kernels index them by drone as they index
+    the state, and a block's scratch stays in the cache whatever the batch size. Only
+    columns ``offset .. offset + width - 1`` exist; the shape is the original's.
+    """
+    if not _shiftable(record) or not isinstance(offset, types.Integer):
+        return None
+
+    def codegen(context, builder, signature, args):
+        value, off = args
+        off = context.cast(builder, off, signature.args[1], types.intp)
+        return _shift_value(context, builder, signature.args[0], value, off)
+    return record(record, offset), codegen

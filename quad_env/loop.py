@@ -32,6 +32,7 @@ import numpy as np
 
 from controllers.kernels import REF_NEXT, REF_ROWS, ControlScratch, control_lanes, model_terms
 from quad_env.lanes import lane_range
+from quad_env.parallel import claim_block
 from quad_env.plant import PlantSpec, RK4Work, SharedDisturbance, advance, rk4_work
 
 STATUS_OK = 0
@@ -213,12 +214,12 @@ def freeze_records(rec, x0, buf, n_steps, lo, hi):
 
 
 @jit
-def closed_loop(first_block, end_block, block, cp, pn, pp, X, x0, cst, ref_table, dist_table, dt, n_sub, n_steps,
+def closed_loop(blocks, block, cp, pn, pp, X, x0, cst, ref_table, dist_table, dt, n_sub, n_steps,
                 limit, rec, buf):
-    """The fused closed loop (module docstring) of blocks first_block..end_block of ``block``
-    drones, in place on X (state_size, >= N) (N = the length of ``buf.done``: the lane arrays
-    may be wider, :func:`lane_width`); run it on all blocks with
-    :func:`quad_env.parallel.run_blocks`.
+    """The fused closed loop (module docstring) of the blocks of ``block`` drones that this
+    thread claims from ``blocks`` (:func:`quad_env.parallel.claim_block`), in place on X
+    (state_size, >= N) (N = the length of ``buf.done``: the lane arrays may be wider,
+    :func:`lane_width`); run it on all blocks with :func:`quad_env.parallel.run_blocks`.
 
     ``x0`` is the initial state (for records of drones that stop at once); ``ref_table``
     (n_steps + 1, 18) (the reference at every sample and at the one after the last) and
@@ -227,9 +228,11 @@ def closed_loop(first_block, end_block, block, cp, pn, pp, X, x0, cst, ref_table
     """
     n = buf.done.shape[0]
     h = dt / n_sub
-    for ib in range(first_block, end_block):
+    ib = claim_block(blocks)
+    while ib >= 0:
         lo = ib * block
         hi = min(n, lo + block)
+        ib = claim_block(blocks)
         for k in range(n_steps):
             control_step(cp, pn, X, ref_table[k], ref_table[k + 1], cst, dt, buf, k, lo, hi)
             record_step(rec, k, X, buf, lo, hi)

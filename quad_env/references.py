@@ -54,6 +54,7 @@ __all__ = [
     "PAPER_INITIAL_ATTITUDE",
     "EXTRA_POSITION_OFFSET",
     "STATE_ORDERS",
+    "initial_states_from_order",
     "make_reference",
     "reference_names",
     "initial_state_from_order",
@@ -679,6 +680,25 @@ def initial_state_from_order(values: Sequence[float], order: str = "interleaved"
     if order == "grouped":
         return arr.copy()
     return np.concatenate([arr[0::2], arr[1::2]])
+
+
+def initial_states_from_order(values, order: str = "interleaved") -> np.ndarray:
+    """:func:`initial_state_from_order` for a batch: (N, 12) in ``order`` → (N, 12) grouped.
+
+    All drones at once (a loop over the drones cost about 20 µs per drone and call, a tenth of
+    a short batch run); a drone with a non-finite entry raises the one-drone error, with
+    the drone's index.
+    """
+    order = _check_order(order)
+    arr = np.asarray(values, dtype=np.float64)
+    if arr.ndim != 2 or arr.shape[1] != 12:
+        raise ValueError(f"x0 must have shape (N, 12), got shape {arr.shape}")
+    bad = np.flatnonzero(~np.all(np.isfinite(arr), axis=1))
+    if bad.size:
+        _check_state(arr[bad[0]], f"x0 of drone {int(bad[0])}")
+    if order == "grouped":
+        return arr.copy()
+    return np.concatenate([arr[:, 0::2], arr[:, 1::2]], axis=1)
 
 
 def state_to_order(state: Sequence[float], order: str = "interleaved") -> np.ndarray:

@@ -149,7 +149,7 @@ def disturbance_table(disturbance, n_steps: int, dt: float, substeps: int) -> np
 
 def prepare_initial_states(x0, reference, order: str = "interleaved") -> np.ndarray:
     """Initial states as a (N, 12) grouped array; ``None`` gives the reference's paper state."""
-    from quad_env.references import initial_state_from_order
+    from quad_env.references import initial_state_from_order, initial_states_from_order
 
     if x0 is None:
         return initial_state_from_order(reference.paper_initial_state(), "interleaved")[None, :]
@@ -157,7 +157,7 @@ def prepare_initial_states(x0, reference, order: str = "interleaved") -> np.ndar
     if a.ndim == 1:
         return initial_state_from_order(a, order)[None, :]
     if a.ndim == 2 and a.shape[1] == 12:
-        return np.stack([initial_state_from_order(row, order) for row in a])
+        return initial_states_from_order(a, order)
     raise ValueError(f"x0 must have 12 numbers or shape (N, 12), got shape {a.shape}")
 
 
@@ -254,7 +254,7 @@ def simulate(controller: Controller, reference="butterfly", disturbance=None, x0
     return SimulationResult(
         t=rec_times, state=rec.state, reference=ref_table[:n_steps:record_every] if record_every else ref_table[:0],
         control=rec.command, sliding=rec.sliding, final_state=X.T.copy(),
-        status=np.array([STATUS_NAMES[int(c)] for c in buf.code]), steps=buf.done.copy(),
+        status=np.array([STATUS_NAMES[c] for c in range(len(STATUS_NAMES))])[buf.code], steps=buf.done.copy(),
         dt=dt, substeps=substeps, duration=n_steps * dt, controller=controller.describe(),
         reference_name=ref.name, disturbance=dist.describe(),
         wall_seconds=wall, extras=_plant_extras(plant, plant_spec))

@@ -11,11 +11,14 @@ import math
 import warnings
 
 import gymnasium as gym
+import numba
 import numpy as np
 import pytest
 
 import quad_env  # noqa: F401  (registers the ids)
+from quad_env.envs import kernels
 from quad_env.envs.core import OBS_EXPERT, OBS_PREV_ACTION, OBS_SIZE_RESIDUAL, OBS_SIZE_TRACKING, make_env_params
+from quad_env.lanes import shifted
 
 IDS = ("QuadTracking-v0", "QuadTrackingResidual-v0")
 
@@ -411,7 +414,6 @@ def test_random_hybrid_draws_are_those_of_sample_hybrid_disturbance(ranges):
 @pytest.mark.parametrize("per_channel, substeps, onset", [(False, 1, None), (True, 2, 0.3)])
 def test_random_disturbance_applied_by_kernel_is_the_drawn_sum_of_sinusoids(per_channel, substeps, onset):
     from quad_env.disturbances import SinusoidSumDisturbance
-    from quad_env.envs import kernels
     from quad_env.envs.vector import QuadTrackingResidualVectorEnv
 
     vec = QuadTrackingResidualVectorEnv(3, disturbance="random-hybrid", onset=onset, substeps=substeps,
@@ -427,10 +429,20 @@ def test_random_disturbance_applied_by_kernel_is_the_drawn_sum_of_sinusoids(per_
     select[i] = True
     for k in range(240):  # several re-synchronisations of the rotated sines
         lanes.step[i] = k
-        kernels._disturbances(b.data, select, 0, 3)
+        _disturbances_of_drone(b.data, select, i)
         times = k * 0.01 + (np.arange(substeps)[:, None] + np.array([0.0, 0.5, 1.0])) * h
         expected = d.values(times) * (times >= (onset or 0.0))[..., None]
-        np.testing.assert_allclose(b.scratch.disturbance[..., i], expected, rtol=0, atol=1e-12)
+        # the scratch lanes are one block wide: drone i's values sit in column 0 (shifted to i)
+        np.testing.assert_allclose(b.scratch.disturbance[..., 0], expected, rtol=0, atol=1e-12)
+
+
+@numba.njit
+def _disturbances_of_drone(data, select, i):
+    """kernels._disturbances for drone i alone, its scratch addressed from drone i on."""
+    base = data.scratch
+    data.scratch = shifted(base, i)
+    kernels._disturbances(data, select, i, i + 1)
+    data.scratch = base
 
 
 def test_sensor_noise_reaches_expert_and_agent_but_not_reward():

@@ -249,3 +249,27 @@ def test_padded_lane_arrays_change_no_drone():
             np.testing.assert_array_equal(ov[i], o)
             assert rv[i] == r
             np.testing.assert_array_equal(vec.batch.x[i], env.unwrapped.state)
+
+
+def test_vector_env_numbers_do_not_depend_on_the_threads():
+    """Each thread has its own block-wide scratch (DroneBatch.thread_data): one or two threads,
+    the same numbers, bit for bit (blocks of 65 drones, several per thread)."""
+    import numba
+
+    n, runs = 520, []
+    before = numba.get_num_threads()
+    try:
+        for threads in (1, min(2, numba.config.NUMBA_NUM_THREADS)):
+            numba.set_num_threads(threads)
+            vec = QuadTrackingResidualVectorEnv(n, **DELAY_KNOBS)
+            out = [vec.reset(seed=3)[0]]
+            rng = np.random.default_rng(4)
+            for _ in range(6):
+                out.extend(vec.step(0.3 * rng.uniform(-1, 1, (n, 6)))[:2])
+            out.append(vec.batch.x.copy())
+            runs.append(out)
+            assert len(vec.batch.thread_data(threads)) == threads
+    finally:
+        numba.set_num_threads(before)
+    for a, b in zip(*runs):
+        np.testing.assert_array_equal(a, b)

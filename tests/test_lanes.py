@@ -4,8 +4,10 @@ from typing import NamedTuple
 
 import numba
 import numpy as np
+import pytest
 
-from quad_env.lanes import BorrowedArray, borrowed
+from quad_env.lanes import BorrowedArray, borrowed, shifted
+from quad_env.parallel import claim_block
 
 
 class Record(NamedTuple):
@@ -71,3 +73,68 @@ def test_borrowed_arrays_take_no_part_in_reference_counting():
            for sig in _scale_into.signatures}
     assert "@NRT_incref" not in irs[True] and "@NRT_decref" not in irs[True]
     assert "@NRT_incref" in irs[False]
+
+
+class Lanes(NamedTuple):
+    one: np.ndarray
+    rows: np.ndarray
+    nested: tuple
+
+
+@numba.njit
+def _fill_shifted(rec, lo, hi):
+    s = shifted(borrowed(rec), lo)
+    for b in range(lo, hi):
+        s.one[b] = b
+        for j in range(s.rows.shape[0]):
+            s.rows[j, b] = 100 * j + b
+        s.nested[0][1, b] = -b
+
+
+def test_shifted_record_addresses_the_block_from_its_first_drone():
+    """Column b of a record shifted by lo is column b - lo of the block-wide arrays."""
+    rec = Lanes(np.zeros(4), np.zeros((3, 4)), (np.zeros((2, 4)),))
+    _fill_shifted(rec, 1000, 1004)
+    drones = np.arange(1000, 1004)
+    np.testing.assert_array_equal(rec.one, drones)
+    np.testing.assert_array_equal(rec.rows, 100 * np.arange(3)[:, None] + drones)
+    np.testing.assert_array_equal(rec.nested[0], np.stack([np.zeros(4), -drones]))
+
+
+def test_run_blocks_hands_each_thread_its_own_item():
+    from quad_env.parallel import run_blocks
+
+    seen = []
+
+    def kernel(blocks, tag, mine):
+        seen.append((tuple(blocks), tag, mine))
+
+    run_blocks(kernel, 5, "t", threads=2, per_thread=["a", "b"])
+    assert sorted(x[1:] for x in seen) == [("t", "a"), ("t", "b")]
+    assert seen[0][0] == (0, 5)  # one shared counter [next, end]
+    seen.clear()
+    run_blocks(kernel, 5, "t", threads=1, per_thread=["a"])
+    assert seen == [((0, 5), "t", "a")]
+    with pytest.raises(ValueError, match="per_thread"):
+        run_blocks(kernel, 5, "t", threads=2, per_thread=["a"])
+
+
+@numba.njit(nogil=True)
+def _claim_all(blocks, ran, spin):
+    ib = claim_block(blocks)
+    while ib >= 0:
+        ran[ib] += 1
+        x = 0.0
+        for i in range(spin):  # some work, so that the threads overlap
+            x += i * 1e-9
+        ran[ib] += 0 if x >= 0 else 1
+        ib = claim_block(blocks)
+
+
+def test_claimed_blocks_run_exactly_once_on_any_number_of_threads():
+    from quad_env.parallel import run_blocks
+
+    for threads in (1, 2, 4):
+        ran = np.zeros(500, dtype=np.int64)
+        run_blocks(_claim_all, 500, ran, 20000, threads=threads)
+        np.testing.assert_array_equal(ran, 1)

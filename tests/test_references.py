@@ -20,6 +20,7 @@ from quad_env.references import (
     Lissajous,
     Reference,
     initial_state_from_order,
+    initial_states_from_order,
     make_reference,
     reference_names,
     sample_reference_table,
@@ -339,6 +340,22 @@ def test_interleaved_mapping(v):
         assert g[i] == v[2 * i]  # position / angle
         assert g[6 + i] == v[2 * i + 1]  # its rate
     np.testing.assert_array_equal(initial_state_from_order(v, "grouped"), v)
+
+
+@settings(max_examples=50, deadline=None)
+@given(rows=st.lists(vec12, min_size=1, max_size=5), order=st.sampled_from(["interleaved", "grouped"]))
+def test_batch_order_conversion_is_the_rowwise_one(rows, order):
+    batch = initial_states_from_order(np.array(rows), order)
+    np.testing.assert_array_equal(batch, np.stack([initial_state_from_order(r, order) for r in rows]))
+
+
+def test_batch_order_conversion_names_the_bad_drone():
+    x0 = np.zeros((4, 12))
+    x0[2, 5] = np.inf
+    with pytest.raises(ValueError, match=r"^x0 of drone 2 has a non-finite entry at index 5$"):
+        initial_states_from_order(x0)
+    with pytest.raises(ValueError, match="interleaved"):
+        initial_states_from_order(np.zeros((2, 12)), "rowwise")
 
 
 def test_order_conversion_returns_copies():

@@ -19,7 +19,7 @@ from quad_env.envs import kernels
 from quad_env.envs.core import EnvParams, build_config, paper_initial_states
 from quad_env.envs.episode import Episode, draw_episode
 from quad_env.loop import block_size, lane_width
-from quad_env.parallel import run_blocks
+from quad_env.parallel import run_blocks, thread_count
 from quad_env.params import PlantParams
 from quad_env.plant import rk4_work
 
@@ -68,24 +68,13 @@ class DroneBatch:
             diverged=np.zeros(n, dtype=np.bool_), error=np.zeros((n, 6)),
             error_norm=np.zeros(n), control=np.zeros((n, 6)),
             residual=np.zeros((n, 6)))
-        self.scratch = kernels.EnvScratch(
-            command=np.zeros((6, w)), held=np.zeros((n_held, w)), work=rk4_work(n_state, w),
-            last=np.zeros((n_state, w)),
-            disturbance=np.zeros((sub, 3, 6, w)), reference=np.zeros((REF_ROWS, w)), expert_u=np.zeros((6, w)),
-            sliding=np.zeros((6, w)), singular=np.zeros(n, dtype=np.bool_), terms=model_terms(w),
-            bad=np.zeros(n, dtype=np.bool_), stepped=np.zeros(n, dtype=np.bool_),
-            expert_ran=np.zeros(n, dtype=np.bool_), effort=np.zeros(n), smooth=np.zeros(n), e_pos=np.zeros(n),
-            e_att=np.zeros(n), e_vel=np.zeros(n), predicted=np.zeros((n_state, w)),
-            pred_held=np.zeros((n_held, w)), pred_work=rk4_work(n_state, w), pred_command=np.zeros((6, w)),
-            pred_zero=np.zeros((sub, 3, 6, w)))
         expert = params.expert
         if expert is not None:
             self.expert_record = expert.kernel_record()
             self.expert_state = expert.initial_state(n)
-            self.expert_saved = expert.initial_state(n)
         else:
             self.expert_record = kernels.NoExpert(False)
-            self.expert_state = self.expert_saved = ()
+            self.expert_state = ()
         # the expert's nominal model: the body of model (5), or the rotor vehicle (body and motors)
         self.nominal = params.vehicle.record() if params.rotors else params.nominal.record()
         self.plant_scales = np.ones((n, 3))
@@ -93,11 +82,48 @@ class DroneBatch:
         self._none = np.zeros(n, dtype=np.bool_)
         self._no_action = np.zeros((n, 6))
         self.control_size = params.control_size
-        self.data = kernels.make_env_data(self.config, self.expert_record, self.nominal, self.lanes,
-                                          self.expert_state, self.expert_saved, self.outputs, self.scratch)
         self.block = block_size(n) if self.parallel else max(1, n)
-        self._serial = None
         self.n_blocks = -(-n // self.block)
+        self._n_held, self._substeps = n_held, sub
+        self._thread_data: list = []
+        self.data = self.thread_data(1)[0]
+        self._serial = None
+        self._blocks = np.array([0, self.n_blocks], dtype=np.int64)
+
+    def _scratch(self, width: int) -> kernels.EnvScratch:
+        """Scratch lanes for a block of ``width`` drones (:func:`kernels.env_blocks`)."""
+        w, n_state, n_held, sub = int(width), self.n_state, self._n_held, self._substeps
+        return kernels.EnvScratch(
+            command=np.zeros((6, w)), held=np.zeros((n_held, w)), work=rk4_work(n_state, w),
+            last=np.zeros((n_state, w)),
+            disturbance=np.zeros((sub, 3, 6, w)), reference=np.zeros((REF_ROWS, w)), expert_u=np.zeros((6, w)),
+            sliding=np.zeros((6, w)), singular=np.zeros(w, dtype=np.bool_), terms=model_terms(w),
+            bad=np.zeros(w, dtype=np.bool_), stepped=np.zeros(w, dtype=np.bool_),
+            expert_ran=np.zeros(w, dtype=np.bool_), effort=np.zeros(w), smooth=np.zeros(w), e_pos=np.zeros(w),
+            e_att=np.zeros(w), e_vel=np.zeros(w), predicted=np.zeros((n_state, w)),
+            pred_held=np.zeros((n_held, w)), pred_work=rk4_work(n_state, w), pred_command=np.zeros((6, w)),
+            pred_zero=np.zeros((sub, 3, 6, w)))
+
+    def thread_data(self, threads: int) -> list:
+        """The :class:`kernels.EnvData` of the first ``threads`` threads (made on first use).
+
+        They share the drones' records (state, outputs, the expert's state and parameters);
+        each has its own scratch lanes and saved expert state, one block wide, which every
+        block the thread runs reuses. ``data.scratch`` and ``data.expert_saved`` are those
+        block-wide records (the NumPy arrays they borrow are kept here)."""
+        while len(self._thread_data) < threads:
+            scratch = self._scratch(self.block)
+            expert = self.params.expert
+            saved = expert.initial_state(self.block) if expert is not None else ()
+            data = kernels.make_env_data(self.config, self.expert_record, self.nominal, self.lanes,
+                                         self.expert_state, saved, self.outputs, scratch)
+            self._thread_data.append((data, scratch, saved))
+        return [entry[0] for entry in self._thread_data[:threads]]
+
+    @property
+    def scratch(self) -> kernels.EnvScratch:
+        """The first thread's scratch lanes (block-wide; :meth:`thread_data`)."""
+        return self._thread_data[0][1]
 
     # ----------------------------------------------------------------------------------
     def draw(self, rng: np.random.Generator) -> Episode:
@@ -138,11 +164,15 @@ class DroneBatch:
         active = self._none if active is None else active
         action = self._no_action if action is None else action
         if self.parallel:
-            run_blocks(kernels.env_blocks, self.n_blocks, self.block, reset, active, action, self.data)
+            threads = min(thread_count(), self.n_blocks)
+            run_blocks(kernels.env_blocks, self.n_blocks, self.block, reset, active, action,
+                       per_thread=self.thread_data(threads), threads=threads)
         else:
             if self._serial is None:
                 self._serial = self._serial_kernel(reset, active, action)
-            self._serial(0, self.n_blocks, self.block, reset, active, action, self.data)
+            blocks = self._blocks
+            blocks[0] = 0  # (the counter the one thread claims its blocks from)
+            self._serial(blocks, self.block, reset, active, action, self.data)
 
     def _serial_kernel(self, reset, active, action):
         """:func:`kernels.env_blocks` compiled for this batch's argument types, called without
@@ -152,8 +182,8 @@ class DroneBatch:
         of a single environment's step); a batch always passes the same types, so the
         compiled entry point is looked up once. The dispatcher is kept if it is not found.
         """
-        args = (0, 0, self.block, reset, active, action, self.data)
-        kernels.env_blocks(*args)  # compiles or loads the kernel for these types; runs no block
+        args = (np.zeros(2, dtype=np.int64), self.block, reset, active, action, self.data)
+        kernels.env_blocks(*args)  # compiles or loads the kernel for these types; runs no block ([0, 0])
         compiled = kernels.env_blocks.overloads.get(tuple(numba.typeof(a) for a in args))
         return kernels.env_blocks if compiled is None else compiled.entry_point
 

@@ -49,8 +49,9 @@ from quad_env.envs.core import (
     OBS_SLIDING,
 )
 from quad_env.envs.noise import counter_uniform, inverse_normal_cdf
-from quad_env.lanes import borrowed, copy_lane, copy_lanes, lane_range, zero_lanes
+from quad_env.lanes import borrowed, copy_lane, copy_lanes, lane_range, shifted, zero_lanes
 from quad_env.model import SINGULAR_TOLERANCE, input_gain_lane
+from quad_env.parallel import claim_block
 from quad_env.params import PlantParams
 from quad_env.plant import LaneDisturbance, RK4Work, advance
 from quad_env.vecmath import cos_product
@@ -733,12 +734,15 @@ def env_block(data, reset, active, action, lo, hi):
     """
     cfg, lanes, out, scr = data.config, data.lanes, data.outputs, data.scratch
     # 1. resets, commands and the disturbance of the period
+    any_reset = False
     for b in range(*lane_range(lo, hi)):
         scr.bad[b] = False
         scr.expert_ran[b] = False
         if reset[b]:
+            any_reset = True
             _reset_lane(cfg, lanes, out, b)
-    _measure(data, reset, lo, hi)
+    if any_reset:  # (most steps reset no drone of the block)
+        _measure(data, reset, lo, hi)
     command_phase(data, action, reset, active, lo, hi)
     _delay_and_apply(data, reset, active, lo, hi)
     for b in range(*lane_range(lo, hi)):
@@ -771,10 +775,25 @@ def env_block(data, reset, active, action, lo, hi):
 
 
 @jit
-def env_blocks(first_block, end_block, block, reset, active, action, data):
-    """:func:`env_block` on blocks first_block..end_block of ``block`` drones of the
-    environment ``data`` (:class:`EnvData`); run it on all blocks with
-    :func:`quad_env.parallel.run_blocks`."""
+def env_blocks(blocks, block, reset, active, action, data):
+    """:func:`env_block` on the blocks of ``block`` drones that this thread claims from
+    ``blocks`` (:func:`quad_env.parallel.claim_block`), in the environment ``data``
+    (:class:`EnvData`); run it on all blocks with :func:`quad_env.parallel.run_blocks`,
+    each thread with its own ``data``.
+
+    ``data``'s scratch lanes and saved expert state are ``block`` drones wide, one set per
+    thread: each block addresses them from its first drone on (:func:`quad_env.lanes.shifted`),
+    so they stay in the cache while the thread runs its blocks, and only the drones' state,
+    the outputs and the tables travel through memory, whatever N.
+    """
     n = reset.shape[0]  # (the lane arrays may be wider: DroneBatch.width)
-    for ib in range(first_block, end_block):
-        env_block(data, reset, active, action, ib * block, min(n, (ib + 1) * block))
+    scratch, saved = data.scratch, data.expert_saved
+    ib = claim_block(blocks)
+    while ib >= 0:
+        lo = ib * block
+        data.scratch = shifted(scratch, lo)
+        data.expert_saved = shifted(saved, lo)
+        env_block(data, reset, active, action, lo, min(n, lo + block))
+        ib = claim_block(blocks)
+    data.scratch = scratch
+    data.expert_saved = saved
