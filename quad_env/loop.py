@@ -39,6 +39,12 @@ STATUS_OK = 0
 STATUS_DIVERGED = 1
 STATUS_SINGULAR = 2
 STATUS_NAMES = {STATUS_OK: "ok", STATUS_DIVERGED: "diverged", STATUS_SINGULAR: "singular"}
+_STATUS_STRINGS = np.array([STATUS_NAMES[c] for c in range(len(STATUS_NAMES))])
+
+
+def status_names(codes: np.ndarray) -> np.ndarray:
+    """The names (:data:`STATUS_NAMES`) of an array of status codes, by one indexing."""
+    return _STATUS_STRINGS[codes]
 
 BLOCK_SIZE = 128
 """Largest number of drones per block of the loops (lane arrays that stay in cache); smaller

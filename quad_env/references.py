@@ -685,8 +685,8 @@ def initial_state_from_order(values: Sequence[float], order: str = "interleaved"
 def initial_states_from_order(values, order: str = "interleaved") -> np.ndarray:
     """:func:`initial_state_from_order` for a batch: (N, 12) in ``order`` → (N, 12) grouped.
 
-    All drones at once (a loop over the drones cost about 20 µs per drone and call, a tenth of
-    a short batch run); a drone with a non-finite entry raises the one-drone error, with
+    All drones at once (a loop over the drones cost tens of microseconds per drone and call,
+    several per cent of a short batch run); a drone with a non-finite entry raises the one-drone error, with
     the drone's index.
     """
     order = _check_order(order)

@@ -27,7 +27,6 @@ import numpy as np
 from controllers.base import Controller
 from quad_env.loop import (
     STATUS_DIVERGED,
-    STATUS_NAMES,
     block_size,
     closed_loop,
     freeze_records,
@@ -36,6 +35,7 @@ from quad_env.loop import (
     plant_step,
     record_step,
     records,
+    status_names,
 )
 from quad_env.model import PAPER_PLANT
 from quad_env.parallel import run_blocks
@@ -254,7 +254,7 @@ def simulate(controller: Controller, reference="butterfly", disturbance=None, x0
     return SimulationResult(
         t=rec_times, state=rec.state, reference=ref_table[:n_steps:record_every] if record_every else ref_table[:0],
         control=rec.command, sliding=rec.sliding, final_state=X.T.copy(),
-        status=np.array([STATUS_NAMES[c] for c in range(len(STATUS_NAMES))])[buf.code], steps=buf.done.copy(),
+        status=status_names(buf.code), steps=buf.done.copy(),
         dt=dt, substeps=substeps, duration=n_steps * dt, controller=controller.describe(),
         reference_name=ref.name, disturbance=dist.describe(),
         wall_seconds=wall, extras=_plant_extras(plant, plant_spec))

@@ -36,7 +36,6 @@ class DroneBatch:
         self.ref_start = np.ascontiguousarray(self.config.ref_tables[:, 0, :12])
         k = max(1, int(dict(params.disturbance_ranges).get("n_terms", 3))) if params.random_disturbance else 1
         self.n_terms = k
-        sub = params.substeps
         base = params.plant.record()
         body = PlantParams(*(np.full(n, value) for value in base))
         if params.rotors:  # the rigid body per drone, tau_m per drone, w_max of the nominal motors
@@ -84,7 +83,7 @@ class DroneBatch:
         self.control_size = params.control_size
         self.block = block_size(n) if self.parallel else max(1, n)
         self.n_blocks = -(-n // self.block)
-        self._n_held, self._substeps = n_held, sub
+        self._n_held = n_held
         self._thread_data: list = []
         self.data = self.thread_data(1)[0]
         self._serial = None
@@ -92,7 +91,7 @@ class DroneBatch:
 
     def _scratch(self, width: int) -> kernels.EnvScratch:
         """Scratch lanes for a block of ``width`` drones (:func:`kernels.env_blocks`)."""
-        w, n_state, n_held, sub = int(width), self.n_state, self._n_held, self._substeps
+        w, n_state, n_held, sub = int(width), self.n_state, self._n_held, self.params.substeps
         return kernels.EnvScratch(
             command=np.zeros((6, w)), held=np.zeros((n_held, w)), work=rk4_work(n_state, w),
             last=np.zeros((n_state, w)),
