@@ -195,6 +195,45 @@ def peer_table() -> str:
     return "\n".join(lines) + "\n"
 
 
+#: The JSON of ``python scripts/env_cost.py`` (docs/PERFORMANCE.md).
+ENV_COST_DATA = "docs/data/env_cost.json"
+
+
+def env_cost_table() -> str:
+    """docs/PERFORMANCE.md's vector env against the closed loop by threads and drones, from
+    :data:`ENV_COST_DATA` (a generated doc block)."""
+    import json
+
+    from quad_env.docblocks import ROOT
+
+    with open(ROOT / ENV_COST_DATA, encoding="utf-8") as handle:
+        r = json.load(handle)
+    lines = [f"`python scripts/env_cost.py` on {r['date']}, {r['machine']}, {r['cpus']} CPUs (median of "
+             f"{r['repeats']} interleaved runs). Drone-steps per second:", "",
+             "| threads | N | block | closed loop | env kernel | vector env | kernel / closed loop "
+             "| vector env / closed loop |", "| --- | --- | --- | --- | --- | --- | --- | --- |"]
+    for row in r["rows"]:
+        closed = row["closed_loop"]
+        lines.append(f"| {row['threads']} | {row['n']} | {row['block']} | {closed / 1e6:.3f} M "
+                     f"| {row['env_kernel'] / 1e6:.3f} M | {row['vector_env'] / 1e6:.3f} M "
+                     f"| {row['env_kernel'] / closed:.2f} | {row['vector_env'] / closed:.2f} |")
+    return "\n".join(lines) + "\n\n" + env_cost_verdict(r["rows"]) + "\n"
+
+
+#: The vector env's share of the closed loop's rate that issue 13 asks for.
+VECTOR_ENV_TARGET = 0.7
+
+
+def env_cost_verdict(rows: list) -> str:
+    """One line on the env kernel alone against :data:`VECTOR_ENV_TARGET` (rows of
+    :data:`ENV_COST_DATA`)."""
+    shares = [row["env_kernel"] / row["closed_loop"] for row in rows]
+    best = max(shares)
+    where = "below" if best < VECTOR_ENV_TARGET else "at or above"
+    return (f"The environment kernel alone reaches {min(shares):.2f}-{best:.2f} of the closed loop's rate: "
+            f"{where} the {VECTOR_ENV_TARGET} that the whole vector env is to reach.")
+
+
 #: The JSON of ``python scripts/operation_count.py`` (docs/PERFORMANCE.md).
 OPERATION_DATA = "docs/data/operation_count.json"
 

@@ -52,6 +52,7 @@ BLOCKS: tuple[Block, ...] = (
     Block("performance", "README.md", "quad_env.benchmark:readme_table"),
     Block("peer-comparison", "docs/PERFORMANCE.md", "quad_env.benchmark:peer_table"),
     Block("operation-count", "docs/PERFORMANCE.md", "quad_env.benchmark:operation_table"),
+    Block("env-cost", "docs/PERFORMANCE.md", "quad_env.benchmark:env_cost_table"),
 )
 
 

@@ -80,3 +80,23 @@ def test_the_environment_keyword_table_lists_every_keyword():
     section = section[:section.index("\n## ", 5)]
     documented = set(re.findall(r"^\| `([a-z_0-9]+)` \|", section, re.M))
     assert documented == set(KWARG_DOCS) | {"render_mode", "autoreset_mode"}
+
+
+@pytest.mark.parametrize("kernel_shares, word", [((0.63, 0.68), "below"), ((0.65, 0.72), "at or above")])
+def test_the_env_cost_verdict_follows_the_numbers(kernel_shares, word):
+    from quad_env.benchmark import env_cost_verdict
+
+    rows = [{"closed_loop": 1e6, "env_kernel": share * 1e6} for share in kernel_shares]
+    text = env_cost_verdict(rows)
+    assert f"{min(kernel_shares):.2f}-{max(kernel_shares):.2f}" in text
+    assert f": {word} the 0.7" in text
+
+
+def test_env_cost_script_rejects_bad_repeats():
+    import subprocess
+    import sys
+
+    run = subprocess.run([sys.executable, str(docblocks.ROOT / "scripts" / "env_cost.py"), "--repeats", "0"],
+                         capture_output=True, text=True)
+    assert run.returncode == 2
+    assert run.stderr.strip() == "env_cost.py: --repeats must be at least 1"

@@ -86,6 +86,7 @@ class QuadEnvBase(gym.Env):
         self._dt = float(self.params.dt)
         self._action_size = self.params.action_size
         self._action_row = self._action[0, :self._action_size]
+        self._step_batch = None  # DroneBatch.stepper, made at the first step
 
     # ----------------------------------------------------------------------------------
     @property
@@ -157,7 +158,9 @@ class QuadEnvBase(gym.Env):
         b = self._batch
         v = self._views
         expert_u = v.expert_u.copy() if self.residual else None
-        b.step(self._action)
+        if self._step_batch is None:
+            self._step_batch = b.stepper(self._action)
+        self._step_batch()
         terminated = bool(v.terminated[0])
         truncated = bool(v.truncated[0])
         self._over = terminated or truncated

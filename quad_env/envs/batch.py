@@ -186,6 +186,24 @@ class DroneBatch:
         compiled = kernels.env_blocks.overloads.get(tuple(numba.typeof(a) for a in args))
         return kernels.env_blocks if compiled is None else compiled.entry_point
 
+    def stepper(self, action: np.ndarray):
+        """A function of no arguments that steps every drone with ``action`` (the caller's
+        (N, 6) float64 buffer, read at each call): :meth:`step` with its arguments bound once.
+
+        A single environment's step calls it: the two Python calls and the checks of
+        :meth:`step` and :meth:`run` cost about a microsecond, a twentieth of the step."""
+        if self.parallel:
+            return lambda: self.step(action)
+        if self._serial is None:
+            self._serial = self._serial_kernel(self._none, self._all, action)
+        kernel, blocks, block, data = self._serial, self._blocks, self.block, self.data
+        all_, none = self._all, self._none
+
+        def step() -> None:
+            blocks[0] = 0
+            kernel(blocks, block, none, all_, action, data)
+        return step
+
     def reset_rows(self, mask: np.ndarray | None = None) -> None:
         """Reset the drones in ``mask`` (all when None); their episodes must have been written."""
         self.run(reset=self._all if mask is None else mask)

@@ -788,12 +788,16 @@ def env_blocks(blocks, block, reset, active, action, data):
     """
     n = reset.shape[0]  # (the lane arrays may be wider: DroneBatch.width)
     scratch, saved = data.scratch, data.expert_saved
+    moved = False
     ib = claim_block(blocks)
     while ib >= 0:
         lo = ib * block
-        data.scratch = shifted(scratch, lo)
-        data.expert_saved = shifted(saved, lo)
+        if lo > 0:  # (block 0 uses them as they are; a thread claims it first if at all)
+            data.scratch = shifted(scratch, lo)
+            data.expert_saved = shifted(saved, lo)
+            moved = True
         env_block(data, reset, active, action, lo, min(n, lo + block))
         ib = claim_block(blocks)
-    data.scratch = scratch
-    data.expert_saved = saved
+    if moved:  # moving a record costs a reference-count update per array (~2 us a call)
+        data.scratch = scratch
+        data.expert_saved = saved
