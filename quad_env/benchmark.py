@@ -364,21 +364,27 @@ def drone_steps_per_second(n: int, **kwargs) -> float:
 
 
 def run_benchmarks(quick: bool = False, batch_sizes=DEFAULT_BATCH_SIZES,
-                   rotor_batch_sizes=DEFAULT_ROTOR_BATCH_SIZES) -> dict:
+                   rotor_batch_sizes=DEFAULT_ROTOR_BATCH_SIZES, peer=None) -> dict:
     """All closed-loop measurements as the JSON-ready dict of ``quadtrack bench --json``.
 
     ``quick`` shortens every measurement (about 0.25 s, 3 repeats) for smoke tests; the
-    full run (about 1 s, 5 repeats each) takes roughly half a minute.
+    full run (about 1 s, 5 repeats each) takes roughly half a minute. ``peer`` (a function of
+    N giving the peer's drone-steps per second, or None where it did not run) is measured
+    right after the closed loop at each batch size, so that the two figures of a ratio are
+    taken within seconds of each other on a machine whose load changes by the minute; its
+    rates are under ``"peer_batch"``.
     """
     import numba
 
     target, repeats = (0.25, 3) if quick else (1.0, 5)
     single = drone_steps_per_second(1, target_seconds=target, repeats=repeats)
     single_recorded = drone_steps_per_second(1, record_every=1, target_seconds=target, repeats=repeats)
-    batch, horizon = [], {}
+    batch, horizon, peer_batch = [], {}, []
     for n in batch_sizes:
         rate, horizon[int(n)] = measure(int(n), target_seconds=target, repeats=repeats)
         batch.append({"n": int(n), "drone_steps_per_s": rate})
+        if peer is not None:
+            peer_batch.append({"n": int(n), "drone_steps_per_s": peer(int(n))})
     implicit = [{"n": int(n), "drone_steps_per_s": measure(int(n), repeats=repeats, discretization="implicit",
                                                             steps=horizon.get(int(n)), target_seconds=target)[0]}
                 for n in IMPLICIT_BATCH_SIZES]
@@ -395,4 +401,5 @@ def run_benchmarks(quick: bool = False, batch_sizes=DEFAULT_BATCH_SIZES,
         "loop": "ARPTNSMC + RK4 (1 substep), butterfly, delta = 0, dt = 1 ms",
         "quick": bool(quick),
         "peak_memory_mb": peak_memory_mb(),
+        **({"peer_batch": peer_batch} if peer is not None else {}),
     }

@@ -10,8 +10,9 @@ CPU, Mellinger controller, first-principles dynamics) is measured by the shared 
 in the one given by ``--peer-python`` (a throwaway virtual environment: this script installs
 nothing). Without crazyflow the peer's rows are left out and the JSON says why.
 
-The measurements alternate (quadtrack, then the peer, per N) so that a change of load on a
-shared machine hits both; compare the ratios.
+The measurements alternate per N (quadtrack's closed loop, the peer right after it, then the
+vector env) so that a change of load on a shared machine hits both figures of a ratio alike;
+compare the ratios.
 """
 
 from __future__ import annotations
@@ -43,9 +44,9 @@ def main() -> int:
     peer_ok = PEER_SCRIPT.exists()
     rows = []
     for n in args.sizes:
-        row = {"n": n, "closed_loop": drone_steps_per_second(n, target_seconds=1.0, repeats=5),
-               "vector_env": _vector_rate(n, max(50, min(2000, 400_000 // n)), 5) if n > 1 else None}
-        row["crazyflow"] = peer_rate(args.peer_python, n) if peer_ok else None
+        row = {"n": n, "closed_loop": drone_steps_per_second(n, target_seconds=1.0, repeats=5)}
+        row["crazyflow"] = peer_rate(args.peer_python, n) if peer_ok else None  # right after: the ratio's pair
+        row["vector_env"] = _vector_rate(n, max(50, min(2000, 400_000 // n)), 5) if n > 1 else None
         rows.append(row)
         print(json.dumps(row), flush=True)
     result = {**machine_facts(), "rows": rows,

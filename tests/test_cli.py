@@ -194,7 +194,7 @@ def test_bench_merges_env_results(capsys, monkeypatch):
 
     fake = {"single_drone_steps_per_s": 1.0e6, "batch": [{"n": 64, "drone_steps_per_s": 2.0e6}],
             "peak_memory_mb": 100.0, "threads": 2, "loop": "test", "quick": True}
-    monkeypatch.setattr(quad_env.benchmark, "run_benchmarks", lambda quick=False: dict(fake))
+    monkeypatch.setattr(quad_env.benchmark, "run_benchmarks", lambda quick=False, peer=None: dict(fake))
     env = types.ModuleType("quad_env.envs.benchmark")
     env.run_env_benchmarks = lambda quick: {"env_steps_per_s": 5.0e4,
                                             "vector_env": [{"n": 4096, "drone_steps_per_s": 3.0e6}]}
@@ -218,7 +218,13 @@ def test_bench_measures_the_peer_in_the_same_run_and_the_readme_table_judges_it(
     fake = {"single_drone_steps_per_s": 3.0e5, "batch": [{"n": 1024, "drone_steps_per_s": 4.0e6},
                                                           {"n": 4096, "drone_steps_per_s": 5.0e6}],
             "peak_memory_mb": 100.0, "threads": 2, "loop": "test", "quick": True}
-    monkeypatch.setattr(quad_env.benchmark, "run_benchmarks", lambda quick=False: dict(fake))
+    def fake_run(quick=False, peer=None):
+        out = dict(fake)
+        if peer is not None:
+            out["peer_batch"] = [{"n": e["n"], "drone_steps_per_s": peer(e["n"])} for e in fake["batch"]]
+        return out
+
+    monkeypatch.setattr(quad_env.benchmark, "run_benchmarks", fake_run)
     monkeypatch.setattr(quad_env.benchmark, "peer_rate", lambda python, n: {1024: 2.0e6, 4096: 3.0e6}[n])
     env = types.ModuleType("quad_env.envs.benchmark")
     env.run_env_benchmarks = lambda quick: {"env_steps_per_s": 7.0e4,
@@ -240,6 +246,27 @@ def test_bench_measures_the_peer_in_the_same_run_and_the_readme_table_judges_it(
     assert rc == 0 and "did not run" in json.loads(out)["peer"]["error"]
     rc, _, err = run_cli(capsys, "bench", "--quick", "--peer-python", str(tmp_path / "no-python"))
     assert rc == 2 and "--peer-python" in err and "Traceback" not in err
+
+
+def test_bench_measures_the_peer_right_after_the_closed_loop_at_each_size(monkeypatch):
+    import quad_env.benchmark as bench
+
+    order = []
+    monkeypatch.setattr(bench, "drone_steps_per_second", lambda n, **kw: 1.0)
+    monkeypatch.setattr(bench, "peak_memory_mb", lambda: 1.0)
+
+    def fake_measure(n, **kw):
+        order.append(("closed loop", n, kw.get("discretization", "explicit")))
+        return 1.0, 10
+
+    monkeypatch.setattr(bench, "measure", fake_measure)
+    out = bench.run_benchmarks(quick=True, batch_sizes=(64, 4096), rotor_batch_sizes=(),
+                               peer=lambda n: order.append(("peer", n)) or 2.0)
+    explicit = [o for o in order if o[-1] != "implicit"]
+    assert explicit[:4] == [("closed loop", 64, "explicit"), ("peer", 64), ("closed loop", 4096, "explicit"),
+                            ("peer", 4096)]
+    assert out["peer_batch"] == [{"n": 64, "drone_steps_per_s": 2.0}, {"n": 4096, "drone_steps_per_s": 2.0}]
+    assert "peer_batch" not in bench.run_benchmarks(quick=True, batch_sizes=(64,), rotor_batch_sizes=())
 
 
 def test_benchmark_functions_measure_something():

@@ -129,12 +129,21 @@ def test_disabled_autoreset_needs_reset_mask():
 def test_vector_invalid_actions_raise():
     vec = QuadTrackingResidualVectorEnv(2)
     vec.reset(seed=0)
-    with pytest.raises(ValueError, match="shape"):
+    with pytest.raises(ValueError, match=r"^actions must have shape \(2, 6\), got \(6,\)$"):
         vec.step(np.zeros(6))
+    with pytest.raises(ValueError, match=r"^actions must be numbers of shape \(2, 6\), got str$"):
+        vec.step("up")
     a = np.zeros((2, 6))
     a[1, 3] = np.nan
-    with pytest.raises(ValueError, match="non-finite"):
+    with pytest.raises(ValueError, match=r"^actions has a non-finite entry nan at drone 1, channel 3$"):
         vec.step(a)
+    a = np.zeros((2, 6), dtype=np.float32)  # the fast path's buffer copy, then the full check
+    a[0, 5] = np.inf
+    with pytest.raises(ValueError, match=r"^actions has a non-finite entry inf at drone 0, channel 5$"):
+        vec.step(a)
+    big = np.full((2, 6), 1e308)  # a sum that overflows, of finite entries: accepted (clipped to 1)
+    with np.errstate(over="ignore"):
+        vec.step(big)
 
 
 def test_make_vec_vector_entry_point_and_default_mode():

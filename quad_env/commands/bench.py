@@ -83,10 +83,10 @@ def run(args) -> int:
     peer_python = args.peer_python
     if peer_python is not None and shutil.which(peer_python) is None and not os.access(peer_python, os.X_OK):
         raise UserError(f"--peer-python: {peer_python} is not an executable Python")
-    results = run_benchmarks(quick=args.quick)
+    peer = None if peer_python is None else (lambda n: peer_rate(peer_python, n))
+    results = run_benchmarks(quick=args.quick, peer=peer)  # the peer right after each batch size
     if peer_python is not None:
-        entries = [{"n": entry["n"], "drone_steps_per_s": peer_rate(peer_python, entry["n"])}
-                   for entry in results["batch"]]
+        entries = results.pop("peer_batch")
         if all(e["drone_steps_per_s"] for e in entries):
             results["peer"] = {"name": f"crazyflow, {PEER_SCRIPT.name}", "python": peer_python, "batch": entries}
         else:

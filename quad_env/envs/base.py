@@ -32,19 +32,21 @@ def action_space(params: EnvParams | None = None) -> spaces.Box:
     return spaces.Box(-1.0, 1.0, shape=(n,), dtype=np.float32)
 
 
-def check_action(action, shape: tuple) -> np.ndarray:
+def check_action(action, shape: tuple, name: str = "action") -> np.ndarray:
     """The action as float64 (the kernel clips it to [-1, 1]); ValueError for a wrong shape or a
-    non-finite entry."""
+    non-finite entry. ``shape`` (k,) is one drone's, (N, k) a vector env's (``name`` "actions"),
+    whose message names the drone and the channel."""
     try:
         a = np.asarray(action, dtype=np.float64)
     except (TypeError, ValueError):
-        raise ValueError(f"action must be numbers of shape {shape}, got {type(action).__name__}") from None
+        raise ValueError(f"{name} must be numbers of shape {shape}, got {type(action).__name__}") from None
     if a.shape != shape:
-        raise ValueError(f"action must have shape {shape}, got {a.shape}")
+        raise ValueError(f"{name} must have shape {shape}, got {a.shape}")
     total = float(a.sum())
     if not math.isfinite(total) and not np.all(np.isfinite(a)):
-        bad = np.argwhere(~np.isfinite(a))[0]
-        raise ValueError(f"action has a non-finite entry {a[tuple(bad)]} at index {tuple(int(b) for b in bad)}")
+        bad = tuple(int(b) for b in np.argwhere(~np.isfinite(a))[0])
+        where = f"drone {bad[0]}, channel {bad[1]}" if len(bad) == 2 else f"index {bad}"
+        raise ValueError(f"{name} has a non-finite entry {a[bad]} at {where}")
     return a
 
 

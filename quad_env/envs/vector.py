@@ -36,7 +36,7 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from quad_env.envs.base import action_space, observation_space
+from quad_env.envs.base import action_space, check_action, observation_space
 from quad_env.envs.batch import DroneBatch
 from quad_env.envs.core import make_env_params
 
@@ -173,16 +173,7 @@ class _QuadVectorBase(VectorEnv):
             np.copyto(target, actions)
             if math.isfinite(float(target.sum())):
                 return
-        try:
-            a = np.asarray(actions, dtype=np.float64)
-        except (TypeError, ValueError):
-            raise ValueError(f"actions must be numbers of shape ({self.num_envs}, {k})") from None
-        if a.shape != (self.num_envs, k):
-            raise ValueError(f"actions must have shape ({self.num_envs}, {k}), got {a.shape}")
-        if not np.all(np.isfinite(a)):
-            i, j = np.argwhere(~np.isfinite(a))[0]
-            raise ValueError(f"actions has a non-finite entry {a[i, j]} at drone {i}, channel {j}")
-        self._action[:, :k] = a  # the kernel clips to [-1, 1]
+        self._action[:, :k] = check_action(actions, (self.num_envs, k), "actions")  # the kernel clips to [-1, 1]
 
     def step(self, actions):
         if not self._started:

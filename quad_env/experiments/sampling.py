@@ -36,7 +36,7 @@ import numba
 import numpy as np
 
 from controllers.activations import abs_pow, dynamic_gain, p2_scalar
-from quad_env.loop import STATUS_NAMES, control_step, loop_buffers, plant_step
+from quad_env.loop import control_step, loop_buffers, plant_step, status_names
 from quad_env.model import PAPER_PLANT
 from quad_env.plant import SharedDisturbance
 from quad_env.simulator import SimulationResult
@@ -209,7 +209,7 @@ def adaptive_run(controller, reference="butterfly", disturbance=None, x0=None, *
         rec_s[k + 1:, i] = rec_s[k, i]
     return SimulationResult(
         t=times, state=rec_x, reference=ref_table, control=rec_u, sliding=rec_s, final_state=X.T.copy(),
-        status=np.array([STATUS_NAMES.get(int(c), "diverged") for c in status]), steps=steps, dt=dt,
+        status=status_names(status), steps=steps, dt=dt,
         substeps=1, duration=n_rec * dt, controller=controller.describe() + ", adaptive period",
         reference_name=ref.name, disturbance=dist.describe(),
         wall_seconds=wall,
