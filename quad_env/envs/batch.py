@@ -190,8 +190,8 @@ class DroneBatch:
         """A function of no arguments that steps every drone with ``action`` (the caller's
         (N, 6) float64 buffer, read at each call): :meth:`step` with its arguments bound once.
 
-        A single environment's step calls it: the two Python calls and the checks of
-        :meth:`step` and :meth:`run` cost about a microsecond, a twentieth of the step."""
+        A single environment's step calls it, skipping the two Python calls and the checks
+        of :meth:`step` and :meth:`run`, which a one-drone step pays in full."""
         if self.parallel:
             return lambda: self.step(action)
         if self._serial is None:

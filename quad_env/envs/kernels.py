@@ -798,6 +798,6 @@ def env_blocks(blocks, block, reset, active, action, data):
             moved = True
         env_block(data, reset, active, action, lo, min(n, lo + block))
         ib = claim_block(blocks)
-    if moved:  # moving a record costs a reference-count update per array (~2 us a call)
+    if moved:  # (moving a record updates the reference count of each of its arrays: a fixed cost per call)
         data.scratch = scratch
         data.expert_saved = saved
