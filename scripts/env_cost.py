@@ -7,8 +7,8 @@ machine's noise hits all three alike, the drone-steps per second of
 
 * the closed loop (``quadtrack bench``'s: ARPTNSMC + RK4, :func:`quad_env.simulator.simulate`,
   300 steps from a fresh start);
-* the environment kernel alone (:func:`quad_env.envs.kernels.env_blocks` over the batch's
-  blocks, as ``DroneBatch.step`` runs it, without the vector env's Python part);
+* the environment kernel alone (``DroneBatch.step``: :func:`quad_env.envs.kernels.env_blocks`
+  over the batch's blocks on its threads, without the vector env's Python part);
 * the vector env's ``step`` (``gym.make_vec("QuadTrackingResidual-v0", ...,
   vectorization_mode="vector_entry_point")``, zero residual, 50 steps from a reset),
 
@@ -46,8 +46,6 @@ def measure(threads: int, n: int, repeats: int) -> dict:
     import quad_env  # noqa: F401
     from controllers import ARPTNSMC
     from quad_env.benchmark import DT, _timed_run, initial_states
-    from quad_env.envs import kernels
-    from quad_env.parallel import run_blocks
 
     numba.set_num_threads(threads)
     controller = ARPTNSMC()
@@ -61,16 +59,13 @@ def measure(threads: int, n: int, repeats: int) -> dict:
     batch = raw.batch
     envs.reset(seed=0)
     envs.step(actions)
-    all_drones, no_drone = np.ones(n, dtype=np.bool_), np.zeros(n, dtype=np.bool_)
-    used = min(threads, batch.n_blocks)
     rates = {"closed_loop": [], "env_kernel": [], "vector_env": []}
     for r in range(repeats):
         rates["closed_loop"].append(n * CLOSED_STEPS / _timed_run(controller, x0, CLOSED_STEPS * DT, 0))
         envs.reset(seed=r)
         start = time.perf_counter()
         for _ in range(ENV_STEPS):
-            run_blocks(kernels.env_blocks, batch.n_blocks, batch.block, no_drone, all_drones, raw._action,
-                       per_thread=batch.thread_data(used), threads=used)
+            batch.step(raw._action)  # the kernel call of a vector env step, without its Python part
         rates["env_kernel"].append(n * ENV_STEPS / (time.perf_counter() - start))
         envs.reset(seed=r)
         start = time.perf_counter()
