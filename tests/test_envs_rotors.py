@@ -37,7 +37,8 @@ def make(env_id, **kwargs):
     ("QuadTracking-v0", dict(dynamics="rotors")),
     ("QuadRotorResidualBenchmark-v0", dict(drag_scale=(0.7, 1.3), duration=0.5)),
     ("QuadTracking-v0", TRACKING_KNOBS),
-], ids=["residual", "tracking", "benchmark", "tracking-benchmark"])
+    ("QuadTracking-v0", dict(TRACKING_KNOBS, action_type="thrust-rates")),
+], ids=["residual", "tracking", "benchmark", "tracking-benchmark", "tracking-thrust-rates"])
 def test_checkers_on_rotor_envs(env_id, knobs):
     from gymnasium.utils.env_checker import check_env
     from stable_baselines3.common.env_checker import check_env as sb3_check_env
@@ -92,11 +93,13 @@ def test_vector_drone_equals_single_env_seeded_seed_plus_i_on_rotors():
     assert resets >= n
 
 
-def test_tracking_vector_equals_single_on_rotors():
+@pytest.mark.parametrize("extra", [{}, {"action_type": "thrust-rates", "action_delay": 1, "mass_scale": (0.8, 1.2)}],
+                         ids=["rotor-speeds", "thrust-rates"])
+def test_tracking_vector_equals_single_on_rotors(extra):
     n = 2
-    vec = QuadTrackingVectorEnv(n, dynamics="rotors", motor_tau=(0.01, 0.05), sensor_noise=0.001)
-    singles = [make("QuadTracking-v0", dynamics="rotors", motor_tau=(0.01, 0.05), sensor_noise=0.001)
-               for _ in range(n)]
+    kwargs = dict(dynamics="rotors", motor_tau=(0.01, 0.05), sensor_noise=0.001, **extra)
+    vec = QuadTrackingVectorEnv(n, **kwargs)
+    singles = [make("QuadTracking-v0", **kwargs) for _ in range(n)]
     vec.reset(seed=11)
     for i, env in enumerate(singles):
         env.reset(seed=11 + i)
@@ -146,6 +149,65 @@ def test_rotor_commands_reach_the_plant_and_zero_action_is_hover():
     span = p.vehicle.w_max - hover
     np.testing.assert_allclose(info["control"], hover + span * np.array([1.0, -1.0, 0.5, 0.0]))
     np.testing.assert_allclose(env.unwrapped.state[12:], np.clip(info["control"], 0, p.vehicle.w_max))
+
+
+def _body_rates(state):
+    from controllers.geometric import body_rates
+
+    return np.array(body_rates(state[3], state[4], state[9], state[10], state[11]))
+
+
+def test_thrust_rates_hover_at_zero_action_and_the_rate_loop_tracks_body_rates():
+    """action_type="thrust-rates": a = 0 (T = m g, zero rates) holds a hover exactly; a rate
+    command is reached with the rate loop's time constant (1 / k_omega = 50 ms, behind the
+    motor lag); the thrust entry sets the collective thrust."""
+    hover_state = [0.1, -0.2, 0.5, 0, 0, 0.3, 0, 0, 0, 0, 0, 0]
+    kwargs = dict(dynamics="rotors", action_type="thrust-rates", motor_tau=0.02, initial_state=hover_state,
+                  initial_state_order="grouped", dt=0.005)
+    env = make("QuadTracking-v0", **kwargs)
+    env.reset(seed=0)
+    u = env.unwrapped
+    x0 = u.state.copy()
+    for _ in range(100):
+        *_, info = env.step(np.zeros(4))
+    np.testing.assert_allclose(u.state, x0, atol=1e-9)
+    np.testing.assert_allclose(info["control"], u.params.vehicle.hover_speed)
+    command = np.array([0.2, -0.1, 0.3])  # x 5 rad/s: p = 1, q = -0.5, r = 1.5
+    rates = []
+    for _ in range(60):  # 0.3 s
+        env.step(np.concatenate([[0.0], command]))
+        rates.append(_body_rates(u.state))
+    rates = np.array(rates)
+    np.testing.assert_allclose(rates[-1], 5.0 * command, rtol=0.01)
+    assert np.all(np.abs(rates[9] - 5.0 * command) > 0.2 * np.abs(5.0 * command))  # not yet at 50 ms
+    up = make("QuadTracking-v0", **kwargs)
+    up.reset(seed=0)
+    for _ in range(40):
+        up.step(np.array([0.5, 0.0, 0.0, 0.0]))  # T = 1.5 m g: about g / 2 up
+    z = up.unwrapped.state[2] - x0[2]
+    assert 0.4 * 0.5 * 9.81 / 2 * 0.2 ** 2 < z < 0.5 * 9.81 / 2 * 0.2 ** 2
+
+
+def test_thrust_rates_uses_the_nominal_vehicle():
+    """The rate loop knows the nominal vehicle only: a heavier plant sinks at a = 0."""
+    env = make("QuadTracking-v0", dynamics="rotors", action_type="thrust-rates", mass_scale=1.2,
+               initial_state=[0, 0, 1, 0, 0, 0, 0, 0, 0, 0, 0, 0], initial_state_order="grouped")
+    env.reset(seed=0)
+    for _ in range(20):
+        env.step(np.zeros(4))
+    assert env.unwrapped.state[2] < 1.0 - 0.01
+
+
+@pytest.mark.parametrize("env_id, kwargs, match", [
+    ("QuadTracking-v0", dict(dynamics="rotors", action_type="thrust"), "action_type must be one of"),
+    ("QuadTracking-v0", dict(action_type="thrust-rates"), "applies to dynamics='rotors' only"),
+    ("QuadTracking-v0", dict(dynamics="rotors", rate_gain=10.0), "applies to action_type='thrust-rates' only"),
+    ("QuadTracking-v0", dict(dynamics="rotors", action_type="thrust-rates", rate_gain=-1.0), "rate_gain must be > 0"),
+    ("QuadTrackingResidual-v0", dict(dynamics="rotors", action_type="thrust-rates"), "belongs to QuadTracking-v0"),
+])
+def test_bad_thrust_rates_keywords(env_id, kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        make(env_id, **kwargs)
 
 
 def test_residual_enters_the_virtual_accelerations():

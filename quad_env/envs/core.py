@@ -53,6 +53,11 @@ DYNAMICS = ("paper", "rotors")
 DEFAULT_VEHICLE = "crazyflie"
 DEFAULT_MOTOR_TAU = 0.02
 DEFAULT_THRUST_TO_WEIGHT = 2.5
+#: The tracking env's action on the rotor plant: the four rotor commands, or collective thrust
+#: and body rates through the flight controller's rate loop (:mod:`controllers.rates`).
+ACTION_TYPES = ("rotor-speeds", "thrust-rates")
+#: thrust-rates: the body rate [rad/s] of a = +-1 on p, q, r by default (about 290 deg/s).
+DEFAULT_BODY_RATE_SCALE = 5.0
 REF_ACCEL_OBS_SCALE = 10.0
 
 OBS_NAMES = ([f"error_{c}" for c in ("x", "y", "z", "phi", "theta", "psi")]
@@ -87,6 +92,9 @@ KWARG_DOCS = {
     "motor_tau": "rotors: motor time constant tau_m [s], a number or a range (low, high) drawn per episode",
     "thrust_to_weight": "rotors: thrust of the four rotors at full speed over the nominal weight",
     "expert_motor_tau": "rotors: tau_m of the expert's model of the motors (default: the low end of motor_tau)",
+    "action_type": "rotors, tracking env: 'rotor-speeds' (the four rotor commands; default) or 'thrust-rates' "
+                   "(collective thrust and body rates through a rate loop and the allocation)",
+    "rate_gain": "rotors, tracking env, thrust-rates: k_omega [1/s] of the body-rate loop (default 20)",
     "delay_compensation": "rotors, residual env: the expert acts on the state predicted action_delay periods "
                           "ahead by its nominal model (a Smith predictor)",
     "expert": "residual env: a registered controller's name (controllers.registry) or a compiled Controller",
@@ -95,8 +103,10 @@ KWARG_DOCS = {
     "dt": "control period [s]",
     "substeps": "RK4 plant steps per control period",
     "duration": "episode length [s] (truncation)",
-    "action_scale": "tracking env: authority per channel (m/s^2 x3, rad/s^2 x3; rotors: rad/s x4) of a = +-1",
-    "action_offset": "tracking env: command at a = 0 (default: hover; rotors: the hover speed)",
+    "action_scale": "tracking env: authority per channel (m/s^2 x3, rad/s^2 x3; rotors: rad/s x4; "
+                    "thrust-rates: N, rad/s x3) of a = +-1",
+    "action_offset": "tracking env: command at a = 0 (default: hover; rotors: the hover speed; "
+                     "thrust-rates: m g and zero rates)",
     "residual_scale": "residual env: residual authority per channel (m/s^2 x3, rad/s^2 x3)",
     "mass_scale": "plant mass / nominal: a number or a range (low, high) drawn per episode",
     "inertia_scale": "plant inertias / nominal: number or range",
@@ -248,6 +258,8 @@ class EnvParams:
     vehicle: Any = None           #: rotors: the nominal RotorVehicle (the expert's model; its w_max is the plant's)
     motor_tau: tuple = (0.0, 0.0)  #: rotors: tau_m range of the plant
     delay_compensation: bool = False  #: rotors: the expert acts on the state predicted action_delay ahead
+    action_type: str = "rotor-speeds"  #: rotors, tracking env: ACTION_TYPES
+    rate_gain: float = 0.0        #: rotors, tracking env, thrust-rates: k_omega [1/s] of the rate loop
     kwargs: dict = field(default_factory=dict, compare=False, hash=False)
 
     @property
@@ -409,7 +421,7 @@ def make_env_params(residual: bool, kwargs: dict | None = None, *, max_episode_s
         if "expert" in given and "expert_kwargs" not in given and given["expert"] != PRESETS[preset].get("expert"):
             merged.pop("expert_kwargs", None)  # the preset's expert parameters belong to its expert
     merged.update(given)
-    only_tracking = {"action_scale", "action_offset"}
+    only_tracking = {"action_scale", "action_offset", "action_type", "rate_gain"}
     only_residual = {"expert", "expert_kwargs", "residual_scale", "expert_obs_scale", "delay_compensation"}
     valid = set(KWARG_DOCS) - {"preset", "max_episode_steps"} - (only_tracking if residual else only_residual)
     for k in merged:
@@ -431,7 +443,8 @@ def make_env_params(residual: bool, kwargs: dict | None = None, *, max_episode_s
     if dynamics not in DYNAMICS:
         raise _err(f"dynamics must be one of {', '.join(DYNAMICS)}, got {dynamics!r}")
     rotors = dynamics == "rotors"
-    for k in ("vehicle", "motor_tau", "thrust_to_weight", "delay_compensation", "expert_motor_tau"):
+    for k in ("vehicle", "motor_tau", "thrust_to_weight", "delay_compensation", "expert_motor_tau", "action_type",
+              "rate_gain"):
         if k in merged and not rotors:
             raise _err(f"keyword {k!r} applies to dynamics='rotors' only")
     vehicle = None
@@ -464,6 +477,16 @@ def make_env_params(residual: bool, kwargs: dict | None = None, *, max_episode_s
     tp = g("tp", None)
     if tp is not None:
         tp = _finite("tp", tp, positive=True)
+    action_type = g("action_type", ACTION_TYPES[0])
+    if action_type not in ACTION_TYPES:
+        raise _err(f"action_type must be one of {', '.join(ACTION_TYPES)}, got {action_type!r}")
+    if "rate_gain" in merged and action_type != "thrust-rates":
+        raise _err("keyword 'rate_gain' applies to action_type='thrust-rates' only")
+    rate_gain = 0.0
+    if action_type == "thrust-rates":
+        from controllers.rates import DEFAULT_RATE_GAIN
+
+        rate_gain = _finite("rate_gain", g("rate_gain", DEFAULT_RATE_GAIN), positive=True)
     if residual:
         expert = _expert(g("expert", "arptnsmc"), g("expert_kwargs", None), tp, nominal, vehicle)
         scale = _vector("residual_scale", g("residual_scale", DEFAULT_RESIDUAL_SCALE), 6, nonneg=True)
@@ -475,7 +498,12 @@ def make_env_params(residual: bool, kwargs: dict | None = None, *, max_episode_s
                                    positive=True)
     else:
         expert = None
-        if rotors:  # a = 0: hover speed; a = 1: w_max; a = -1: 2 w_hover - w_max
+        if action_type == "thrust-rates":  # a = 0: the nominal weight m g and zero rates; T in [0, 2 m g]
+            weight = vehicle.weight
+            scale = _vector("action_scale", g("action_scale", (weight,) + (DEFAULT_BODY_RATE_SCALE,) * 3), 4,
+                            positive=True)
+            offset = _vector("action_offset", g("action_offset", (weight, 0.0, 0.0, 0.0)), 4)
+        elif rotors:  # a = 0: hover speed; a = 1: w_max; a = -1: 2 w_hover - w_max
             hover, top = vehicle.hover_speed, vehicle.w_max
             span = top - hover if math.isfinite(top) else hover
             scale = _vector("action_scale", g("action_scale", span), 4, positive=True)
@@ -539,6 +567,8 @@ def make_env_params(residual: bool, kwargs: dict | None = None, *, max_episode_s
         vehicle=vehicle,
         motor_tau=motor_tau,
         delay_compensation=_flag("delay_compensation", g("delay_compensation", False)),
+        action_type=action_type,
+        rate_gain=rate_gain,
         kwargs=merged,
     )
 
@@ -590,6 +620,8 @@ class EnvConfig(NamedTuple):
     tracked: np.ndarray         #: (6,) 1 for the channels whose error counts (rotors: not phi, theta)
     rotor_hover: float          #: rotors: the nominal hover speed (observation scale) [rad/s]
     predict: bool               #: rotors: delay compensation of the expert (kernels._expert_input)
+    thrust_rates: bool          #: rotors, tracking env: the action is thrust and body rates (kernels._rate_loop)
+    rate_gain: float            #: k_omega [1/s] of that rate loop
     ref_tables: np.ndarray      #: (R, horizon + 1, 18) [Gamma_d, Gamma_d', Gamma_d''] at t = k dt
     dist_table: np.ndarray      #: (horizon, substeps, 3, 6) shared disturbance (or a (1, ...) dummy)
 
@@ -630,7 +662,8 @@ def build_config(params: EnvParams) -> EnvConfig:
         expert_obs_offset=arr(params.expert_obs_offset), expert_obs_scale=arr(params.expert_obs_scale),
         ref_accel_scale=float(REF_ACCEL_OBS_SCALE), rotors=bool(params.rotors), tracked=tracked,
         rotor_hover=float(params.vehicle.hover_speed) if params.rotors else 1.0,
-        predict=bool(params.delay_compensation), ref_tables=ref_tables,
+        predict=bool(params.delay_compensation), thrust_rates=params.action_type == "thrust-rates",
+        rate_gain=float(params.rate_gain), ref_tables=ref_tables,
         # a writable copy always: the shared table of quad_env.simulator is read-only, the random
         # family's dummy is not, and numba would compile the kernels once for each
         dist_table=np.array(dist_tab, dtype=np.float64, order="C", copy=True))

@@ -38,6 +38,7 @@ from numba.extending import overload
 
 from controllers.activations import p2_scalar
 from controllers.kernels import REF_NEXT, ControlScratch, control_lanes
+from controllers.rates import rate_loop_lane
 from quad_env.envs.core import (
     OBS_ATTITUDE,
     OBS_ERROR,
@@ -383,6 +384,22 @@ def _rotor_commands(data, action, reset, active, lo, hi):
 
 
 @jit
+def _rate_loop(data, reset, active, lo, hi):
+    """The tracking env's ``action_type="thrust-rates"`` on the rotor plant: the command of the
+    period, collective thrust and body rates (after the action delay), through the flight
+    controller's rate loop and allocation on the measurement of t_k
+    (:func:`controllers.rates.rate_loop_lane`, the nominal vehicle), into the four rotor
+    commands and the saturation flag; ``out.control`` gets the rotor commands."""
+    cfg, lanes, out, scr = data.config, data.lanes, data.outputs, data.scratch
+    for b in range(lo, hi):
+        if _stepped(reset, active, b):
+            rate_loop_lane(data.nominal, cfg.rate_gain, cfg.dt, lanes.meas, b, scr.command[0, b], scr.command[1, b],
+                           scr.command[2, b], scr.command[3, b], scr.command)
+            for j in range(4):
+                out.control[b, j] = scr.command[j, b]
+
+
+@jit
 def _delay_and_apply(data, reset, active, lo, hi):
     """The action-delay ring buffer of D + 1 commands (the first command is held until k = D),
     then ``out.control``: the command applied to the plant."""
@@ -719,6 +736,23 @@ def _command_phase(data, action, reset, active, lo, hi):
     return residual_impl
 
 
+def rate_phase(data, reset, active, lo, hi):
+    """Phase 1, after the delay: the rate loop of :func:`_rate_loop` where the tracking env on
+    the rotor plant takes thrust and body rates (nothing on model (5) or with an expert)."""
+
+
+@overload(rate_phase, jit_options={"cache": True})
+def _rate_phase(data, reset, active, lo, hi):
+    if not _is_rotor_plant(_field(data, "lanes.plant")) or \
+            getattr(_field(data, "expert"), "instance_class", None) is not NoExpert:
+        return lambda data, reset, active, lo, hi: None
+
+    def impl(data, reset, active, lo, hi):
+        if data.config.thrust_rates:
+            _rate_loop(data, reset, active, lo, hi)
+    return impl
+
+
 # --------------------------------------------------------------------------------------
 # The call
 # --------------------------------------------------------------------------------------
@@ -745,6 +779,7 @@ def env_block(data, reset, active, action, lo, hi):
         _measure(data, reset, lo, hi)
     command_phase(data, action, reset, active, lo, hi)
     _delay_and_apply(data, reset, active, lo, hi)
+    rate_phase(data, reset, active, lo, hi)
     for b in range(*lane_range(lo, hi)):
         scr.stepped[b] = _stepped(reset, active, b)
         if not scr.stepped[b]:

@@ -24,6 +24,13 @@ class QuadTrackingEnv(QuadEnvBase):
     (a = 0 hovers: it cancels gravity). An action of the wrong shape or with a NaN/inf
     entry raises ``ValueError``.
 
+    On the rotor plant (``dynamics="rotors"``) the action is ``Box(-1, 1, (4,), float32)``:
+    the four rotor-speed commands ``w_hover + (w_max - w_hover) a_i`` [rad/s] by default, or
+    with ``action_type="thrust-rates"`` the collective thrust ``m g (1 + a_0)`` [N] and the
+    body rates ``5 a_1..a_3`` [rad/s], which the flight controller's rate loop
+    (:mod:`controllers.rates`) turns into rotor commands (docs/ENVIRONMENTS.md, "On the
+    rotor plant").
+
     ## Observation Space
 
     ``Box(float32, (39,))``; every entry is clipped to ``[-obs_clip, obs_clip]`` (default 10),
@@ -86,7 +93,8 @@ class QuadTrackingEnv(QuadEnvBase):
     ``substeps``, ``duration``, ``action_scale``, ``action_offset``, ``mass_scale``,
     ``inertia_scale``, ``drag_scale``, ``plant``, ``nominal``, ``sensor_noise``,
     ``action_delay``, ``reward_weights``, ``smoothness_scale``, ``safe_box``,
-    ``divergence_limit``, ``obs_clip``; see docs/ENVIRONMENTS.md and
+    ``divergence_limit``, ``obs_clip``, ``dynamics``, ``vehicle``, ``motor_tau``,
+    ``expert_motor_tau``, ``thrust_to_weight``, ``action_type``, ``rate_gain``; see docs/ENVIRONMENTS.md and
     :data:`quad_env.envs.core.KWARG_DOCS`.
     """
 
