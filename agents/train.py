@@ -10,7 +10,8 @@ CleanRL-style: :func:`train` reads top to bottom, and the whole run is described
 ``checkpoints/latest.json``    which files the last checkpoint is (and its steps, starts);
                                written last, atomically, so a crash mid-save leaves the
                                previous checkpoint usable
-``best_model.zip`` (+ ``.json``)  the model with the best mean evaluation return so far
+``best_model.zip`` (+ ``.json``)  the best model so far by :func:`selection_key`: the fewest
+                               diverged evaluation episodes, then the best mean return
 ``final_model.zip`` (+ ``.json``) the model at the end of training; each zip has a JSON
                                sidecar (:mod:`agents.policy`: environment, frame stacking,
                                frozen observation normalisation) that evaluation reads
@@ -68,7 +69,19 @@ def _truncate_evaluations(path: Path, max_steps: int) -> None:
             writer.writerow({k: (int(r[k]) if k == "steps" else r[k]) for k in EVAL_FIELDS})
 
 
-def _make_callback(config: TrainConfig, out: Path, eval_env, wall_offset: float, best_return: float):
+def selection_key(row: dict) -> tuple:
+    """How evaluations during training rank (smaller is better): the share of diverged episodes
+    first, then the mean return (higher is better).
+
+    By the mean return alone a policy that loses episodes can win: an episode that diverges
+    early stops collecting the per-step costs, and with no alive bonus those may sum to more
+    than the divergence penalty (the paper benchmark's reward: about -130 for a full episode,
+    -100 and a few steps' costs for one that ends early).
+    """
+    return (float(row["diverged_share"]), -float(row["return_mean"]))
+
+
+def _make_callback(config: TrainConfig, out: Path, eval_env, wall_offset: float, best: tuple):
     """The run's callback: progress bar, evaluation, best model and checkpoints."""
     from stable_baselines3.common.callbacks import BaseCallback
     from tqdm.auto import tqdm
@@ -82,7 +95,7 @@ def _make_callback(config: TrainConfig, out: Path, eval_env, wall_offset: float,
     class RunCallback(BaseCallback):
         def __init__(self):
             super().__init__()
-            self.best_return = best_return
+            self.best = best  # selection_key of the best evaluation so far
             self.next_eval = None
             self.bar = None
             self.started = time.perf_counter()
@@ -136,13 +149,13 @@ def _make_callback(config: TrainConfig, out: Path, eval_env, wall_offset: float,
             self.logger.record("eval/rmse", row["rmse_mean"])
             self.logger.record("eval/chattering", row["chattering_mean"])
             self.logger.record("eval/diverged_share", row["diverged_share"])
-            if row["return_mean"] > self.best_return:
-                self.best_return = row["return_mean"]
+            if selection_key(row) < self.best:
+                self.best = selection_key(row)
                 save_policy(self.model, out / "best_model.zip", spec_of(self.model, config),
                             {"evaluation_during_training": row})
             self.bar.set_postfix(eval_return=f"{row['return_mean']:.4g}", rmse=f"{row['rmse_mean']:.3g}")
             if checkpoint:
-                save_checkpoint(self.model, out, config, row["wall_s"], self.best_return)
+                save_checkpoint(self.model, out, config, row["wall_s"], self.best)
 
     return RunCallback()
 
@@ -154,14 +167,15 @@ def _write_training_blocks(out: Path, config: TrainConfig, steps: int, wall_s: f
 
     seeds = f"seeds {EVAL_SEED_BASE}-{EVAL_SEED_BASE + config.eval_episodes - 1}"
     block = {"command": command, "total_steps": steps, "wall_clock_s": round(wall_s, 1)}
-    selected = {"best_model.zip": f"best_model.zip: the best mean evaluation return on {seeds}",
+    selected = {"best_model.zip": f"best_model.zip: the fewest diverged episodes, then the best mean return, "
+                                  f"of the evaluations on {seeds}",
                 "final_model.zip": f"final_model.zip: the model after {steps} steps"}
     for name, text in selected.items():
         if sidecar_path(out / name).exists():
             update_sidecar(out / name, training={**block, "selected": text})
 
 
-def save_checkpoint(model, out: Path, config: TrainConfig, wall_s: float, best_return: float) -> None:
+def save_checkpoint(model, out: Path, config: TrainConfig, wall_s: float, best: tuple) -> None:
     """Write ``model_<steps>.zip`` (+ ``replay_buffer_<steps>.pkl``), then ``latest.json``.
 
     ``latest.json`` is replaced atomically after the files it names are complete, and the
@@ -183,8 +197,8 @@ def save_checkpoint(model, out: Path, config: TrainConfig, wall_s: float, best_r
         model.get_vec_normalize_env().save(str(ckpt / files["vec_normalize"]))
     latest = ckpt / "latest.json"
     previous = json.loads(latest.read_text()) if latest.exists() else {}
-    _write_json(latest, {"steps": steps, "starts": config.starts, "wall_s": wall_s, "best_return": best_return,
-                         **files})
+    _write_json(latest, {"steps": steps, "starts": config.starts, "wall_s": wall_s,
+                         "best_diverged_share": best[0], "best_return": -best[1], **files})
     for key in files:
         old = previous.get(key)
         if old and old != files[key]:
@@ -280,7 +294,7 @@ def train(config: TrainConfig, resume: bool = False, command: str | None = None)
     eval_env = make_vector_env(config.env_id, config.eval_episodes, config.env_kwargs)
 
     # 4. The model: new (with the residual practice of agents.residual) or the last checkpoint.
-    wall_offset, best_return = 0.0, -float("inf")
+    wall_offset, best = 0.0, (float("inf"), float("inf"))
     if checkpoint is None:
         model = build_model(config.algo, env, config.hyperparams, seed=config.seed,
                             tensorboard_log=str(out / "tb"), device=config.device)
@@ -291,14 +305,16 @@ def train(config: TrainConfig, resume: bool = False, command: str | None = None)
             model.load_replay_buffer(out / "checkpoints" / checkpoint["replay_buffer"])
         model.set_random_seed(config.training_seed())
         model._last_obs = None  # start fresh training episodes (SB3 resets the env)
-        wall_offset, best_return = float(checkpoint["wall_s"]), float(checkpoint["best_return"])
+        wall_offset = float(checkpoint["wall_s"])
+        best = (float(checkpoint.get("best_diverged_share", 0.0)), -float(checkpoint["best_return"]))
         if (out / "best_model.json").exists():  # a best model saved after the checkpoint stays the best
-            saved_best = json.loads((out / "best_model.json").read_text()).get("evaluation_during_training", {})
-            best_return = max(best_return, float(saved_best.get("return_mean", best_return)))
+            saved_best = json.loads((out / "best_model.json").read_text()).get("evaluation_during_training")
+            if saved_best:
+                best = min(best, selection_key(saved_best))
         _truncate_evaluations(out / "evaluations.csv", int(checkpoint["steps"]))
 
     # 5. Train until config.timesteps environment steps in all.
-    callback = _make_callback(config, out, eval_env, wall_offset, best_return)
+    callback = _make_callback(config, out, eval_env, wall_offset, best)
     started = time.perf_counter()
     interrupted = False
     try:
@@ -315,10 +331,11 @@ def train(config: TrainConfig, resume: bool = False, command: str | None = None)
         save_policy(model, out / "final_model.zip", spec_of(model, config))
         _write_training_blocks(out, config, int(model.num_timesteps), wall, command)
     else:
-        save_checkpoint(model, out, config, wall, callback.best_return)
+        save_checkpoint(model, out, config, wall, callback.best)
     env.close()
     eval_env.close()
-    summary = {"steps": int(model.num_timesteps), "wall_s": wall, "best_return": callback.best_return,
+    summary = {"steps": int(model.num_timesteps), "wall_s": wall, "best_return": -callback.best[1],
+               "best_diverged_share": callback.best[0],
                "interrupted": interrupted, "out": str(out)}
     _write_json(out / "summary.json", summary)
     if interrupted:

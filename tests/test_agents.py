@@ -23,7 +23,7 @@ from agents.config import (  # noqa: E402
 )
 from agents.evaluate import METRIC_KEYS, evaluate, run_episodes, zero_policy  # noqa: E402
 from agents.residual import build_model, load_model  # noqa: E402
-from agents.train import read_evaluations, train  # noqa: E402
+from agents.train import read_evaluations, selection_key, train  # noqa: E402
 from quad_env.cli import main  # noqa: E402
 
 ENV_ID = "QuadTrackingResidual-v0"
@@ -86,6 +86,18 @@ def test_smoke_training_sac_writes_the_run_folder(sac_run):
         assert training["total_steps"] == 300 and training["wall_clock_s"] > 0
         assert training["selected"].startswith(name.replace(".json", ".zip"))
     assert side["evaluation_during_training"]["steps"] in [r["steps"] for r in rows]
+    best = min(rows, key=selection_key)  # (the first of equal keys: a later one must be strictly better)
+    assert side["evaluation_during_training"]["steps"] == best["steps"]
+
+
+def test_selection_prefers_fewer_diverged_episodes_over_a_higher_return():
+    """An episode that diverges early stops paying the per-step costs, so by return alone a
+    policy that loses episodes can rank first; the selection ranks the diverged share first."""
+    safe = {"diverged_share": 0.0, "return_mean": -130.0}
+    losing = {"diverged_share": 0.1, "return_mean": -120.0}
+    better = {"diverged_share": 0.0, "return_mean": -125.0}
+    assert min([losing, safe, better], key=selection_key) is better
+    assert selection_key(safe) < selection_key(losing)
 
 
 def test_the_train_command_records_its_command_line(tmp_path):

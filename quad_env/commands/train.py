@@ -70,6 +70,7 @@ def run(args) -> int:
                                  torch_threads=args.threads, progress=not args.no_progress)
         check_run(config, resume=args.resume)
     summary = train(config, resume=args.resume, command=getattr(args, "invocation", None))
-    print(f"trained {summary['steps']} steps in {summary['wall_s']:.0f} s; best eval return "
-          f"{summary['best_return']:.4g}; run folder {summary['out']}")
+    print(f"trained {summary['steps']} steps in {summary['wall_s']:.0f} s; best evaluation: return "
+          f"{summary['best_return']:.4g}, diverged share {summary['best_diverged_share']:.3g}; "
+          f"run folder {summary['out']}")
     return 0
