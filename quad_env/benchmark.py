@@ -217,7 +217,44 @@ def env_cost_table() -> str:
         lines.append(f"| {row['threads']} | {row['n']} | {row['block']} | {closed / 1e6:.3f} M "
                      f"| {row['env_kernel'] / 1e6:.3f} M | {row['vector_env'] / 1e6:.3f} M "
                      f"| {row['env_kernel'] / closed:.2f} | {row['vector_env'] / closed:.2f} |")
-    return "\n".join(lines) + "\n\n" + env_cost_verdict(r["rows"]) + "\n"
+    text = "\n".join(lines) + "\n\n" + env_cost_verdict(r["rows"]) + "\n"
+    if "phases" in r:
+        text += "\n" + env_phase_table(r["phases"], r["rows"]) + "\n"
+    return text
+
+
+#: What each phase of :data:`ENV_COST_DATA`'s breakdown is (scripts/env_cost.py's PHASES).
+ENV_PHASES = {
+    "commands": "the residual's commanded acceleration and u",
+    "delay": "the action-delay buffer",
+    "disturbance": "the disturbance of the period",
+    "plant": "the plant (RK4)",
+    "after_plant": "divergence, safe box, reward terms",
+    "measure": "the measurement",
+    "expert": "the expert's next command (its reference rows included)",
+    "reference_rows": "of which: the reference rows gathered per drone",
+    "observe": "the observation, penalty and flags",
+}
+
+
+def env_phase_table(phases: dict, rows: list) -> str:
+    """The env kernel's cost by phase on one hot block against the closed loop's per drone-step
+    (``phases`` of :data:`ENV_COST_DATA`; the closed loop from its 1-thread row of the smallest N)."""
+    ns = phases["ns_per_drone_step"]
+    one = [row for row in rows if row["threads"] == 1]
+    closed = 1e9 / min(one, key=lambda row: row["n"])["closed_loop"] if one else None
+    lines = [f"The environment kernel by phase: each phase called alone on one block of {phases['block']} drones "
+             f"(a vector env of {phases['n']} after 20 steps, one thread), which stays in the cache; ns per "
+             "drone-step:", "", "| phase | ns per drone-step |", "| --- | --- |"]
+    for name, what in ENV_PHASES.items():
+        if name in ns:
+            lines.append(f"| {what} | {ns[name]:.1f} |")
+    parts = sum(v for k, v in ns.items() if k in ENV_PHASES and k not in ("block", "reference_rows"))
+    lines.append(f"| **the whole block** (env_block; the phases sum to {parts:.0f}) | **{ns['block']:.1f}** |")
+    if closed is not None:
+        lines.append(f"| the closed loop, for comparison (1 thread, {min(one, key=lambda r: r['n'])['n']} drones, "
+                     f"its blocks in the cache over the horizon) | {closed:.1f} |")
+    return "\n".join(lines)
 
 
 #: The vector env's share of the closed loop's rate that issue 13 asks for.

@@ -12,8 +12,11 @@ machine's noise hits all three alike, the drone-steps per second of
 * the vector env's ``step`` (``gym.make_vec("QuadTrackingResidual-v0", ...,
   vectorization_mode="vector_entry_point")``, zero residual, 50 steps from a reset),
 
-each the median of ``--repeats`` runs, and writes the JSON that docs/PERFORMANCE.md's
-"env-cost" block is rendered from (``python scripts/update_docs.py``). The closed loop runs a
+each the median of ``--repeats`` runs; then the cost of each phase of the environment kernel
+(:func:`quad_env.envs.kernels.env_block`) on one block of drones that stays in the cache, each
+phase called alone in a compiled loop (:func:`phase_costs`), beside the closed loop's cost per
+drone-step at (1 thread, 128 drones). It writes the JSON that docs/PERFORMANCE.md's "env-cost"
+block is rendered from (``python scripts/update_docs.py``). The closed loop runs a
 block of drones over the whole horizon, so the block's state stays in the cache; a step-wise
 environment has to bring every drone's state through the cache at every step, and its
 threads meet once per step.
@@ -78,6 +81,129 @@ def measure(threads: int, n: int, repeats: int) -> dict:
     return row
 
 
+#: The phases of env_block timed alone (name, what it is), in the order of a step.
+PHASES = (
+    ("commands", "phase 1: the residual's commanded acceleration and u (command_phase)"),
+    ("delay", "the action-delay buffer and info's control (_delay_and_apply)"),
+    ("disturbance", "the disturbance of the period (_disturbances)"),
+    ("plant", "the plant, RK4 (quad_env.plant.advance)"),
+    ("after_plant", "divergence, safe box, reward terms (_after_plant)"),
+    ("measure", "the measurement (_measure)"),
+    ("expert", "the expert's next command, its reference rows included (expert_phase)"),
+    ("reference_rows", "of which: each drone's reference rows gathered from the table (_fill_reference)"),
+    ("observe", "the observation, penalty and flags (_observe)"),
+)
+
+
+def _phase_loops():
+    """Compiled loops that run one phase R times on drones lo..hi (the step count put back
+    where a phase advances it, so the reference table is read in range)."""
+    from quad_env.envs import kernels as K
+    from quad_env.plant import LaneDisturbance, advance
+
+    jit = numba.njit
+
+    @jit
+    def block(data, reset, active, action, lo, hi, repeats):
+        k0 = data.lanes.step.copy()
+        for _ in range(repeats):
+            K.env_block(data, reset, active, action, lo, hi)
+            for i in range(lo, hi):
+                data.lanes.step[i] = k0[i]
+
+    @jit
+    def commands(data, reset, active, action, lo, hi, repeats):
+        for _ in range(repeats):
+            K.command_phase(data, action, reset, active, lo, hi)
+
+    @jit
+    def delay(data, reset, active, action, lo, hi, repeats):
+        for _ in range(repeats):
+            K._delay_and_apply(data, reset, active, lo, hi)
+
+    @jit
+    def disturbance(data, reset, active, action, lo, hi, repeats):
+        for _ in range(repeats):
+            K._disturbances(data, data.scratch.stepped, lo, hi)
+
+    @jit
+    def plant(data, reset, active, action, lo, hi, repeats):
+        cfg, lanes, scr = data.config, data.lanes, data.scratch
+        x0 = lanes.x.copy()
+        for _ in range(repeats):
+            advance(lanes.plant, lanes.x, scr.command, scr.held, LaneDisturbance(scr.disturbance), cfg.n_sub,
+                    cfg.h, scr.work, lo, hi)
+            for j in range(x0.shape[0]):
+                for i in range(lo, hi):
+                    lanes.x[j, i] = x0[j, i]
+
+    @jit
+    def after_plant(data, reset, active, action, lo, hi, repeats):
+        k0 = data.lanes.step.copy()
+        for _ in range(repeats):
+            K._after_plant(data, reset, active, lo, hi)
+            for i in range(lo, hi):
+                data.lanes.step[i] = k0[i]
+
+    @jit
+    def measure(data, reset, active, action, lo, hi, repeats):
+        for _ in range(repeats):
+            K._measure(data, data.scratch.stepped, lo, hi)
+
+    @jit
+    def expert(data, reset, active, action, lo, hi, repeats):
+        for _ in range(repeats):
+            K.expert_phase(data, reset, active, lo, hi)
+
+    @jit
+    def reference_rows(data, reset, active, action, lo, hi, repeats):
+        for _ in range(repeats):
+            K._fill_reference(data, lo, hi)
+
+    @jit
+    def observe(data, reset, active, action, lo, hi, repeats):
+        for _ in range(repeats):
+            K._observe(data, reset, active, lo, hi)
+
+    loops = dict(commands=commands, delay=delay, disturbance=disturbance, plant=plant, after_plant=after_plant,
+                 measure=measure, expert=expert, reference_rows=reference_rows, observe=observe)
+    return block, loops
+
+
+def phase_costs(repeats: int, n: int = 128, calls: int = 2000) -> dict:
+    """ns per drone-step of the whole env_block and of each phase (:data:`PHASES`) on the first
+    block of a vector env of ``n`` drones after 20 steps, one thread, median of ``repeats``."""
+    import gymnasium as gym
+
+    import quad_env  # noqa: F401
+
+    numba.set_num_threads(1)
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        envs = gym.make_vec("QuadTrackingResidual-v0", num_envs=n, vectorization_mode="vector_entry_point")
+    envs.reset(seed=0)
+    zero = np.zeros((n, 6), dtype=np.float32)
+    for _ in range(20):
+        envs.step(zero)
+    batch = envs.unwrapped.batch
+    data = batch.thread_data(1)[0]
+    hi = min(n, batch.block)
+    reset, active, action = np.zeros(n, dtype=np.bool_), np.ones(n, dtype=np.bool_), np.zeros((n, 6))
+    block, loops = _phase_loops()
+    timed = {"block": block, **loops}
+    for loop in timed.values():
+        loop(data, reset, active, action, 0, hi, 2)  # compile
+    samples = {name: [] for name in timed}
+    for _ in range(repeats):
+        for name, loop in timed.items():
+            start = time.perf_counter()
+            loop(data, reset, active, action, 0, hi, calls)
+            samples[name].append((time.perf_counter() - start) / calls / hi * 1e9)
+    envs.close()
+    return {"n": n, "block": int(hi), "calls": calls, "ns_per_drone_step": {k: statistics.median(v)
+                                                                            for k, v in samples.items()}}
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--out", default=str(ROOT / "docs" / "data" / "env_cost.json"))
@@ -90,13 +216,16 @@ def main(argv=None) -> int:
 
     available = numba.config.NUMBA_NUM_THREADS
     rows = [measure(threads, n, args.repeats) for threads, n in CONFIGS if threads <= available]
+    phases = phase_costs(args.repeats)
     out = {**machine_facts(), "repeats": args.repeats, "closed_loop_steps": CLOSED_STEPS,
-           "env_steps": ENV_STEPS, "rows": rows}
+           "env_steps": ENV_STEPS, "rows": rows, "phases": phases}
     Path(args.out).write_text(json.dumps(out, indent=2) + "\n", encoding="utf-8")
     for row in rows:
         print(f"{row['threads']} thread(s), {row['n']} drones: closed {row['closed_loop'] / 1e6:.3f} M, "
               f"kernel {row['env_kernel'] / 1e6:.3f} M ({row['env_kernel'] / row['closed_loop']:.2f}), "
               f"vector env {row['vector_env'] / 1e6:.3f} M ({row['vector_env'] / row['closed_loop']:.2f})")
+    for name, ns in phases["ns_per_drone_step"].items():
+        print(f"  {name:15s} {ns:7.1f} ns per drone-step")
     print(f"wrote {args.out}")
     return 0
 

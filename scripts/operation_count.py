@@ -14,9 +14,9 @@ few additions and products that join the blocks in (18) and (5) (the errors, s, 
 command, the input terms) are not counted, so the totals are lower bounds, short by a few
 percent.
 
-The peak: cores x 4 double lanes (AVX2) x 2 FMA pipes x 2 flops x the clock. The clock is
-estimated from a dependent chain of fused multiply-adds, whose latency is 4 cycles on AMD Zen
-2/3/4 and Intel since Skylake; on a machine where that is not so, the estimate is off by the
+The peak: cores x double lanes (4 with AVX2, 8 with AVX-512, from /proc/cpuinfo's flags) x 2 FMA
+pipes x 2 flops x the clock. The clock is estimated from a dependent chain of fused multiply-adds,
+whose latency is 4 cycles on AMD Zen 2 to 5 and Intel since Skylake; on a machine where that is not so, the estimate is off by the
 ratio. The resulting limit in drone-steps per second is the peak over the flops per
 drone-step: what the closed loop could reach if every cycle of both cores retired two full
 vector FMAs, which no code with divisions, selects and memory traffic does.
@@ -65,7 +65,7 @@ def count_flops(asm: str) -> tuple[int, dict]:
         if not m:
             continue
         op, args = m.groups()
-        lanes = 4 if "ymm" in args else (2 if op.endswith("pd") else 1)
+        lanes = 8 if "zmm" in args else 4 if "ymm" in args else (2 if op.endswith("pd") else 1)
         total += lanes * (2 if "fm" in op or "fnm" in op else 1)
         ops[op] += 1
     return total, dict(ops)

@@ -92,6 +92,21 @@ def test_the_env_cost_verdict_follows_the_numbers(kernel_shares, word):
     assert f": {word} the 0.7" in text
 
 
+def test_the_env_phase_table_lists_every_phase_and_the_closed_loop():
+    from quad_env.benchmark import ENV_PHASES, env_phase_table
+
+    ns = {name: 10.0 * (i + 1) for i, name in enumerate(ENV_PHASES)}
+    ns["block"] = 500.0
+    rows = [{"threads": 1, "n": 4096, "closed_loop": 2e6}, {"threads": 1, "n": 128, "closed_loop": 4e6},
+            {"threads": 2, "n": 4096, "closed_loop": 8e6}]
+    text = env_phase_table({"n": 128, "block": 32, "ns_per_drone_step": ns}, rows)
+    for name, what in ENV_PHASES.items():
+        assert f"| {what} | {ns[name]:.1f} |" in text
+    parts = sum(v for k, v in ns.items() if k not in ("block", "reference_rows"))  # a part of the expert's
+    assert f"the phases sum to {parts:.0f}) | **500.0** |" in text
+    assert "(1 thread, 128 drones, its blocks in the cache over the horizon) | 250.0 |" in text  # 1e9 / 4e6
+
+
 def test_env_cost_script_rejects_bad_repeats():
     import subprocess
     import sys
