@@ -16,8 +16,8 @@ percent.
 
 The peak: cores x double lanes (4 with AVX2, 8 with AVX-512, from /proc/cpuinfo's flags) x 2 FMA
 pipes x 2 flops x the clock. The clock is estimated from a dependent chain of fused multiply-adds,
-whose latency is 4 cycles on AMD Zen 2 to 5 and Intel since Skylake; on a machine where that is not so, the estimate is off by the
-ratio. The resulting limit in drone-steps per second is the peak over the flops per
+whose latency is 4 cycles on AMD Zen 2 to 5 and Intel since Skylake; on a machine where that is
+not so, the estimate is off by the ratio. The resulting limit in drone-steps per second is the peak over the flops per
 drone-step: what the closed loop could reach if every cycle of both cores retired two full
 vector FMAs, which no code with divisions, selects and memory traffic does.
 """
