@@ -223,7 +223,8 @@ def env_cost_table() -> str:
     return text
 
 
-#: What each phase of :data:`ENV_COST_DATA`'s breakdown is (scripts/env_cost.py's PHASES).
+#: The phases of :data:`ENV_COST_DATA`'s breakdown (the loops of scripts/env_cost.py), in the
+#: order of a step, and what each is.
 ENV_PHASES = {
     "commands": "the residual's commanded acceleration and u",
     "delay": "the action-delay buffer",

@@ -81,22 +81,9 @@ def measure(threads: int, n: int, repeats: int) -> dict:
     return row
 
 
-#: The phases of env_block timed alone (name, what it is), in the order of a step.
-PHASES = (
-    ("commands", "phase 1: the residual's commanded acceleration and u (command_phase)"),
-    ("delay", "the action-delay buffer and info's control (_delay_and_apply)"),
-    ("disturbance", "the disturbance of the period (_disturbances)"),
-    ("plant", "the plant, RK4 (quad_env.plant.advance)"),
-    ("after_plant", "divergence, safe box, reward terms (_after_plant)"),
-    ("measure", "the measurement (_measure)"),
-    ("expert", "the expert's next command, its reference rows included (expert_phase)"),
-    ("reference_rows", "of which: each drone's reference rows gathered from the table (_fill_reference)"),
-    ("observe", "the observation, penalty and flags (_observe)"),
-)
-
-
 def _phase_loops():
-    """Compiled loops that run one phase R times on drones lo..hi (the step count put back
+    """Compiled loops that run one phase R times on drones lo..hi, one per phase of
+    :data:`quad_env.benchmark.ENV_PHASES` and one for the whole block (the step count put back
     where a phase advances it, so the reference table is read in range)."""
     from quad_env.envs import kernels as K
     from quad_env.plant import LaneDisturbance, advance
@@ -104,12 +91,16 @@ def _phase_loops():
     jit = numba.njit
 
     @jit
+    def put_back_steps(data, k0, lo, hi):
+        for i in range(lo, hi):
+            data.lanes.step[i] = k0[i]
+
+    @jit
     def block(data, reset, active, action, lo, hi, repeats):
         k0 = data.lanes.step.copy()
         for _ in range(repeats):
             K.env_block(data, reset, active, action, lo, hi)
-            for i in range(lo, hi):
-                data.lanes.step[i] = k0[i]
+            put_back_steps(data, k0, lo, hi)
 
     @jit
     def commands(data, reset, active, action, lo, hi, repeats):
@@ -142,8 +133,7 @@ def _phase_loops():
         k0 = data.lanes.step.copy()
         for _ in range(repeats):
             K._after_plant(data, reset, active, lo, hi)
-            for i in range(lo, hi):
-                data.lanes.step[i] = k0[i]
+            put_back_steps(data, k0, lo, hi)
 
     @jit
     def measure(data, reset, active, action, lo, hi, repeats):
@@ -171,7 +161,7 @@ def _phase_loops():
 
 
 def phase_costs(repeats: int, n: int = 128, calls: int = 2000) -> dict:
-    """ns per drone-step of the whole env_block and of each phase (:data:`PHASES`) on the first
+    """ns per drone-step of the whole env_block and of each phase (:data:`quad_env.benchmark.ENV_PHASES`) on the first
     block of a vector env of ``n`` drones after 20 steps, one thread, median of ``repeats``."""
     import gymnasium as gym
 
