@@ -24,7 +24,7 @@ from __future__ import annotations
 
 import numba
 
-from controllers.cascade import lag_gain, speed_commands
+from controllers.cascade import speed_commands
 from controllers.geometric import body_rates, euler_accelerations, rates_drift
 from quad_env.lanes import lane
 from quad_env.model import drift_lane
@@ -40,12 +40,13 @@ SPEED_TAU = 0.001
 
 
 @jit
-def rate_loop_lane(rotor, gain, dt, X, b, thrust, p_c, q_c, r_c, U):
+def rate_loop_lane(rotor, gain, kappa, X, b, thrust, p_c, q_c, r_c, U):
     """Rotor commands U[0:4] of drone b (and the saturation flag U[4]) for the collective
     thrust ``thrust`` [N] and the body rates (p_c, q_c, r_c) [rad/s] (module docstring).
 
     ``rotor``: the nominal :class:`~quad_env.rotors.RotorParams`; ``gain``: k_omega [1/s];
-    ``X``: the (16, N) measured states. Returns the flag.
+    ``kappa``: the rotor-speed feedback gain, ``controllers.cascade.lag_gain(rotor, SPEED_TAU,
+    dt)`` (the same for every drone of a call); ``X``: the (16, N) measured states. Returns the flag.
     """
     body = rotor.body
     phi, theta = X[3, b], X[4, b]
@@ -59,4 +60,4 @@ def rate_loop_lane(rotor, gain, dt, X, b, thrust, p_c, q_c, r_c, U):
     w1, w2, w3, w4, sat = allocate_lane(rotor, b, thrust, lane(body.inertia_x, b) * (eta[0] - q[3]),
                                         lane(body.inertia_y, b) * (eta[1] - q[4]),
                                         lane(body.inertia_z, b) * (eta[2] - q[5]))
-    return speed_commands(rotor, lag_gain(rotor, SPEED_TAU, dt), X, b, w1, w2, w3, w4, sat, U)
+    return speed_commands(rotor, kappa, X, b, w1, w2, w3, w4, sat, U)

@@ -37,8 +37,9 @@ from numba.experimental import structref
 from numba.extending import overload
 
 from controllers.activations import p2_scalar
+from controllers.cascade import lag_gain
 from controllers.kernels import REF_NEXT, ControlScratch, control_lanes
-from controllers.rates import rate_loop_lane
+from controllers.rates import SPEED_TAU, rate_loop_lane
 from quad_env.envs.core import (
     OBS_ATTITUDE,
     OBS_ERROR,
@@ -391,9 +392,10 @@ def _rate_loop(data, reset, active, lo, hi):
     (:func:`controllers.rates.rate_loop_lane`, the nominal vehicle), into the four rotor
     commands and the saturation flag; ``out.control`` gets the rotor commands."""
     cfg, lanes, out, scr = data.config, data.lanes, data.outputs, data.scratch
+    kappa = lag_gain(data.nominal, SPEED_TAU, cfg.dt)
     for b in range(lo, hi):
         if _stepped(reset, active, b):
-            rate_loop_lane(data.nominal, cfg.rate_gain, cfg.dt, lanes.meas, b, scr.command[0, b], scr.command[1, b],
+            rate_loop_lane(data.nominal, cfg.rate_gain, kappa, lanes.meas, b, scr.command[0, b], scr.command[1, b],
                            scr.command[2, b], scr.command[3, b], scr.command)
             for j in range(4):
                 out.control[b, j] = scr.command[j, b]
