@@ -149,8 +149,9 @@ def _make_callback(config: TrainConfig, out: Path, eval_env, wall_offset: float,
             self.logger.record("eval/rmse", row["rmse_mean"])
             self.logger.record("eval/chattering", row["chattering_mean"])
             self.logger.record("eval/diverged_share", row["diverged_share"])
-            if selection_key(row) < self.best:
-                self.best = selection_key(row)
+            key = selection_key(row)
+            if key < self.best:
+                self.best = key
                 save_policy(self.model, out / "best_model.zip", spec_of(self.model, config),
                             {"evaluation_during_training": row})
             self.bar.set_postfix(eval_return=f"{row['return_mean']:.4g}", rmse=f"{row['rmse_mean']:.3g}")
