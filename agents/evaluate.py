@@ -338,15 +338,15 @@ def evaluate_models(env_id: str, env_kwargs: dict, models: list, *, episodes: in
 
 
 from quad_env.envs.presets import RESIDUAL_ONLY as RESIDUAL_ONLY_KWARGS  # noqa: E402  (one list)
-
-TRACKING_ONLY_KWARGS = ("action_scale", "action_offset")
+from quad_env.envs.presets import TRACKING_ONLY as TRACKING_ONLY_KWARGS  # noqa: E402
 
 
 def pure_rl_env_kwargs(env_id: str, env_kwargs: dict, pure_rl_trained_kwargs: dict | None = None) -> dict:
     """The keyword arguments of the pure-RL episodes: the residual evaluation's scenario (the
     registration keywords of ``env_id``, e.g. the benchmark preset of
     ``QuadResidualBenchmark-v0``, then ``env_kwargs``) without the expert's keywords, with the
-    pure-RL model's own action mapping (``action_scale``, ``action_offset``) as it was trained."""
+    pure-RL model's own action mapping (``action_scale``, ``action_offset``, ``action_type``,
+    ``rate_gain``) as it was trained."""
     from agents.environments import env_spec
 
     scenario = {**dict(env_spec(env_id).kwargs or {}), **env_kwargs}

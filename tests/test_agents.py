@@ -399,6 +399,10 @@ def test_pure_rl_flies_the_same_scenario_without_the_expert_keywords():
         "preset": "residual-benchmark", "duration": 2.0, "action_scale": 15.0}
     # the benchmark's id carries its preset in the registration: the pure-RL episodes keep it
     assert pure_rl_env_kwargs("QuadResidualBenchmark-v0", {"residual_scale": 3.0}) == {"preset": "residual-benchmark"}
+    # the residual's filter is dropped; a pure-RL model's action type and rate gain are kept
+    rotor = pure_rl_env_kwargs("QuadRotorResidualBenchmark-v0", {"residual_filter": 0.9},
+                               {"action_type": "thrust-rates", "rate_gain": 10.0, "preset": "x"})
+    assert rotor == {"preset": "rotor-residual-benchmark", "action_type": "thrust-rates", "rate_gain": 10.0}
 
 
 def test_hyperparameter_files_and_overrides():

@@ -35,7 +35,7 @@ def make(env_id, **kwargs):
 @pytest.mark.parametrize("env_id, knobs", [
     ("QuadTrackingResidual-v0", dict(dynamics="rotors", expert_kwargs={"discretization": "implicit"})),
     ("QuadTracking-v0", dict(dynamics="rotors")),
-    ("QuadRotorResidualBenchmark-v0", dict(drag_scale=(0.7, 1.3), duration=0.5)),
+    ("QuadRotorResidualBenchmark-v0", dict(drag_scale=(0.7, 1.3), duration=0.5, residual_filter=0.5)),
     ("QuadTracking-v0", TRACKING_KNOBS),
     ("QuadTracking-v0", dict(TRACKING_KNOBS, action_type="thrust-rates")),
 ], ids=["residual", "tracking", "benchmark", "tracking-benchmark", "tracking-thrust-rates"])
@@ -63,9 +63,10 @@ def test_spaces_on_rotors():
     assert p.dynamics == "rotors" and p.expert is None and p.action_delay == 1  # the same scenario, no expert
 
 
-def test_vector_drone_equals_single_env_seeded_seed_plus_i_on_rotors():
+@pytest.mark.parametrize("extra", [{}, {"residual_filter": 0.7}], ids=["unfiltered", "residual-filter"])
+def test_vector_drone_equals_single_env_seeded_seed_plus_i_on_rotors(extra):
     n = 3
-    kwargs = dict(ROTOR_KNOBS, duration=0.2)  # 20 steps: every drone ends and is autoreset
+    kwargs = dict(ROTOR_KNOBS, duration=0.2, **extra)  # 20 steps: every drone ends and is autoreset
     vec = QuadTrackingResidualVectorEnv(n, **kwargs)
     singles = [make("QuadTrackingResidual-v0", **kwargs) for _ in range(n)]
     obs_v, _ = vec.reset(seed=7)
@@ -227,6 +228,41 @@ def test_residual_enters_the_virtual_accelerations():
     assert runs["yaw"][0][5] > runs["zero"][0][5] + 1e-4  # (the yaw law resists it)
     assert runs["zero"][1]["error"][3] == 0.0 and runs["zero"][1]["error"][4] == 0.0
     np.testing.assert_array_equal(runs["up"][1]["residual_acceleration"], [0, 0, 5.0, 0, 0, 0])
+
+
+@pytest.mark.parametrize("dynamics", ["paper", "rotors"])
+def test_residual_filter_is_a_first_order_low_pass_restarted_per_episode(dynamics):
+    """residual_filter = beta: a constant action 1 gives the residual scale (1 - beta^k) after k
+    steps, the observed previous action is that filtered action, and a reset restarts it at 0."""
+    beta, scale = 0.8, 2.0
+    env = make("QuadTrackingResidual-v0", dynamics=dynamics, residual_filter=beta, residual_scale=scale,
+               duration=0.05)
+    for episode in range(2):
+        obs, _ = env.reset(seed=episode)
+        np.testing.assert_array_equal(obs[33:39], np.zeros(6))
+        for k in range(1, 4):
+            obs, *_, info = env.step(np.ones(6))
+            filtered = 1.0 - beta ** k
+            np.testing.assert_allclose(info["residual_acceleration"], scale * filtered, rtol=1e-12)
+            np.testing.assert_allclose(obs[33:39], filtered, rtol=1e-6)  # float32 observation
+    # beta = 0 is the unfiltered env, bit for bit
+    a = np.random.default_rng(0).uniform(-1, 1, (5, 6))
+    runs = []
+    for kw in ({}, {"residual_filter": 0.0}):
+        e = make("QuadTrackingResidual-v0", dynamics=dynamics, **kw)
+        e.reset(seed=3)
+        runs.append([e.step(x)[0] for x in a])
+    np.testing.assert_array_equal(runs[0], runs[1])
+
+
+@pytest.mark.parametrize("env_id, value, match", [
+    ("QuadTrackingResidual-v0", 1.0, r"residual_filter must be in \[0, 1\)"),
+    ("QuadTrackingResidual-v0", -0.1, "residual_filter must be >= 0"),
+    ("QuadTracking-v0", 0.5, "belongs to QuadTrackingResidual-v0"),
+])
+def test_bad_residual_filter(env_id, value, match):
+    with pytest.raises(ValueError, match=match):
+        make(env_id, residual_filter=value)
 
 
 def test_observation_holds_rotor_speeds_and_expert_virtual_accelerations():

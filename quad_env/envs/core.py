@@ -108,6 +108,8 @@ KWARG_DOCS = {
     "action_offset": "tracking env: command at a = 0 (default: hover; rotors: the hover speed; "
                      "thrust-rates: m g and zero rates)",
     "residual_scale": "residual env: residual authority per channel (m/s^2 x3, rad/s^2 x3)",
+    "residual_filter": "residual env: memory beta in [0, 1) of a first-order low-pass on the action "
+                       "(a_k = beta a_{k-1} + (1 - beta) action; default 0, no filter)",
     "mass_scale": "plant mass / nominal: a number or a range (low, high) drawn per episode",
     "inertia_scale": "plant inertias / nominal: number or range",
     "drag_scale": "plant drag and friction coefficients / nominal: number or range",
@@ -260,6 +262,7 @@ class EnvParams:
     delay_compensation: bool = False  #: rotors: the expert acts on the state predicted action_delay ahead
     action_type: str = "rotor-speeds"  #: rotors, tracking env: ACTION_TYPES
     rate_gain: float = 0.0        #: rotors, tracking env, thrust-rates: k_omega [1/s] of the rate loop
+    residual_filter: float = 0.0  #: residual env: memory of the low-pass on the agent's action (0: none)
     kwargs: dict = field(default_factory=dict, compare=False, hash=False)
 
     @property
@@ -406,7 +409,7 @@ def make_env_params(residual: bool, kwargs: dict | None = None, *, max_episode_s
     defaults that the other keyword arguments override. Raises ``ValueError`` with a one-line
     message for anything invalid, including an unknown keyword.
     """
-    from quad_env.envs.presets import PRESETS, RESIDUAL_ONLY
+    from quad_env.envs.presets import PRESETS, RESIDUAL_ONLY, TRACKING_ONLY
 
     given = dict(kwargs or {})
     preset = given.pop("preset", None)
@@ -421,8 +424,7 @@ def make_env_params(residual: bool, kwargs: dict | None = None, *, max_episode_s
         if "expert" in given and "expert_kwargs" not in given and given["expert"] != PRESETS[preset].get("expert"):
             merged.pop("expert_kwargs", None)  # the preset's expert parameters belong to its expert
     merged.update(given)
-    only_tracking = {"action_scale", "action_offset", "action_type", "rate_gain"}
-    only_residual = {"expert", "expert_kwargs", "residual_scale", "expert_obs_scale", "delay_compensation"}
+    only_tracking, only_residual = set(TRACKING_ONLY), set(RESIDUAL_ONLY)
     valid = set(KWARG_DOCS) - {"preset", "max_episode_steps"} - (only_tracking if residual else only_residual)
     for k in merged:
         if k not in valid:
@@ -496,7 +498,11 @@ def make_env_params(residual: bool, kwargs: dict | None = None, *, max_episode_s
         expert_obs_offset = (0.0, 0.0, nominal.gravity, 0.0, 0.0, 0.0)
         expert_obs_scale = _vector("expert_obs_scale", g("expert_obs_scale", DEFAULT_EXPERT_OBS_SCALE), 6,
                                    positive=True)
+        residual_filter = _finite("residual_filter", g("residual_filter", 0.0), nonneg=True)
+        if residual_filter >= 1.0:
+            raise _err(f"residual_filter must be in [0, 1), got {residual_filter}")
     else:
+        residual_filter = 0.0
         expert = None
         if action_type == "thrust-rates":  # a = 0: the nominal weight m g and zero rates; T in [0, 2 m g]
             weight = vehicle.weight
@@ -569,6 +575,7 @@ def make_env_params(residual: bool, kwargs: dict | None = None, *, max_episode_s
         delay_compensation=_flag("delay_compensation", g("delay_compensation", False)),
         action_type=action_type,
         rate_gain=rate_gain,
+        residual_filter=residual_filter,
         kwargs=merged,
     )
 
@@ -622,6 +629,7 @@ class EnvConfig(NamedTuple):
     predict: bool               #: rotors: delay compensation of the expert (kernels._expert_input)
     thrust_rates: bool          #: rotors, tracking env: the action is thrust and body rates (kernels._rate_loop)
     rate_gain: float            #: k_omega [1/s] of that rate loop
+    residual_filter: float      #: residual env: memory beta of the low-pass on the action (0: none)
     ref_tables: np.ndarray      #: (R, horizon + 1, 18) [Gamma_d, Gamma_d', Gamma_d''] at t = k dt
     dist_table: np.ndarray      #: (horizon, substeps, 3, 6) shared disturbance (or a (1, ...) dummy)
 
@@ -663,7 +671,7 @@ def build_config(params: EnvParams) -> EnvConfig:
         ref_accel_scale=float(REF_ACCEL_OBS_SCALE), rotors=bool(params.rotors), tracked=tracked,
         rotor_hover=float(params.vehicle.hover_speed) if params.rotors else 1.0,
         predict=bool(params.delay_compensation), thrust_rates=params.action_type == "thrust-rates",
-        rate_gain=float(params.rate_gain), ref_tables=ref_tables,
+        rate_gain=float(params.rate_gain), residual_filter=float(params.residual_filter), ref_tables=ref_tables,
         # a writable copy always: the shared table of quad_env.simulator is read-only, the random
         # family's dummy is not, and numba would compile the kernels once for each
         dist_table=np.array(dist_tab, dtype=np.float64, order="C", copy=True))

@@ -312,6 +312,17 @@ def _count_action(lanes, scr, j, b, a, acmd, smoothness):
     lanes.action_prev[j, b] = a
 
 
+@per_drone
+def _filtered(cfg, lanes, j, b, a):
+    """The residual env's ``residual_filter``: the action a of channel j through the first-order
+    low-pass ``beta a_prev + (1 - beta) a`` (a_prev, the filter's state, is the observed previous
+    action; 0 at the episode's start). a itself when beta = 0."""
+    beta = cfg.residual_filter
+    if beta == 0.0:
+        return a
+    return beta * lanes.action_prev[j, b] + (1.0 - beta) * a
+
+
 @jit
 def _commands(data, action, reset, active, lo, hi):
     """Phase 1 of the stepped drones: commanded acceleration (expert + residual, or the agent's),
@@ -334,7 +345,7 @@ def _commands(data, action, reset, active, lo, hi):
                 continue
             t_meas = lanes.tilt[b]
             gj = 1.0 if abs(t_meas) < SINGULAR_TOLERANCE else (t_meas / m if j == 2 else gain)
-            a = min(max(action[b, j], -1.0), 1.0)
+            a = _filtered(cfg, lanes, j, b, min(max(action[b, j], -1.0), 1.0))
             res = scale * a
             if cfg.residual:
                 u = lanes.expert_u[j, b] + res / gj
@@ -367,7 +378,7 @@ def _rotor_commands(data, action, reset, active, lo, hi):
         for b in range(*lane_range(lo, hi)):
             if not _stepped(reset, active, b):
                 continue
-            a = min(max(action[b, j], -1.0), 1.0)
+            a = _filtered(cfg, lanes, j, b, min(max(action[b, j], -1.0), 1.0))
             res = scale * a
             if cfg.residual:
                 acmd = lanes.expert_acc[j, b] + res

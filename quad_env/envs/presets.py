@@ -96,7 +96,10 @@ PRESETS: dict[str, dict] = {
 }
 #: Keywords of a preset that only the residual environment takes (QuadTracking-v0 with a
 #: preset drops them, so pure RL flies the same scenario).
-RESIDUAL_ONLY = ("expert", "expert_kwargs", "residual_scale", "expert_obs_scale", "delay_compensation")
+RESIDUAL_ONLY = ("expert", "expert_kwargs", "residual_scale", "expert_obs_scale", "delay_compensation",
+                 "residual_filter")
+#: Keywords that only the tracking environment takes (its action mapping).
+TRACKING_ONLY = ("action_scale", "action_offset", "action_type", "rate_gain")
 
 
 def preset_names() -> list[str]:

@@ -27,7 +27,10 @@ class QuadTrackingResidualEnv(QuadEnvBase):
 
     ``Box(-1, 1, (6,), float32)``, clipped to [-1, 1]: the residual acceleration is
     ``residual_scale * a`` (default 5 m/s^2 on x, y, z and 5 rad/s^2 on phi, theta, psi).
-    A wrong shape or a NaN/inf entry raises ``ValueError``.
+    A wrong shape or a NaN/inf entry raises ``ValueError``. With ``residual_filter`` = beta > 0
+    the clipped action first passes a first-order low-pass, ``a_k = beta a_{k-1} + (1 - beta)
+    action`` (a_{-1} = 0 at each episode's start), and ``a_k`` is the residual's and the
+    observed previous action (the filter's state, so the observation stays Markov).
 
     ## Observation Space
 
@@ -62,8 +65,9 @@ class QuadTrackingResidualEnv(QuadEnvBase):
 
     ## Arguments
 
-    Those of ``QuadTracking-v0`` without ``action_scale``/``action_offset``, plus ``expert``,
-    ``expert_kwargs``, ``residual_scale`` and ``expert_obs_scale``; ``preset`` =
+    Those of ``QuadTracking-v0`` without its action mapping (``action_scale``, ``action_offset``,
+    ``action_type``, ``rate_gain``), plus ``expert``, ``expert_kwargs``, ``residual_scale``,
+    ``residual_filter``, ``expert_obs_scale`` and (rotors) ``delay_compensation``; ``preset`` =
     "residual-benchmark" (``QuadResidualBenchmark-v0``) applies the scenario of
     :mod:`quad_env.envs.presets`. See docs/ENVIRONMENTS.md.
     """
