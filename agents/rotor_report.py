@@ -122,3 +122,89 @@ def _summary_sentence(ev: dict) -> str:
                  "the untrained zero residual in their evaluations during training, so their selected model is "
                  "that start: the expert itself.")
     return text
+
+
+PILOTS = ROOT / "docs" / "data" / "rotor_pilots.json"
+
+
+def pilots_markdown() -> str:
+    """The block ``rotor-benchmark-pilots`` (from :data:`PILOTS`, ``scripts/rotor_pilots.py``):
+    per pilot (or sweep), what it set and its selected evaluation against its step 0 (a sweep's
+    RMSE and chattering: the mean over its trials whose selected evaluation has any episode flown)."""
+    data = json.loads(PILOTS.read_text())
+
+    def change(p, key):
+        base, sel = p["step0"][key], p["selected"][key]
+        return f" ({sel / base - 1:+.0%})" if p["settings"]["residual_filter"] is not None and base else ""
+
+    def value(p, key, spec):
+        v = p["selected"][key]
+        return "–" if v != v else f"{v:{spec}}{change(p, key)}"  # (NaN: every episode diverged)
+
+    def fmt(v):
+        if v is None:
+            return "–"
+        if isinstance(v, list):
+            return "/".join(f"{x:g}" for x in v[:3])
+        return f"{v:g}" if isinstance(v, (int, float)) else str(v)
+
+    lines = ["Pilots (seed 0) and sweeps (the mean over their seeds 0, 100, ..., 400), judged on the "
+             "evaluation episodes of training (seeds from 100,000; never the held-out ones). For a "
+             "residual, step 0 is the untrained zero residual, i.e. the expert; the change is the "
+             "selected evaluation's against it.", "",
+             "| run | env | seeds | eval episodes | steps | γ | residual x/y/z [m/s²] | residual filter "
+             "| smoothness weight, scale | divergence penalty | selected at | eval RMSE [m] | eval chattering "
+             "| diverged |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    for p in data["pilots"]:
+        s, sel = p["settings"], p["selected"]
+        env = s["env_id"] + (f" ({s['action_type']})" if s["action_type"] else "")
+        lines.append(
+            f"| {p['label']} | {env} | {p['seeds']} | {p['eval_episodes']} | {s['timesteps']:,} | {fmt(s['gamma'])} | "
+            f"{fmt(s['residual_scale'])} | "
+            f"{fmt(s['residual_filter'])} | {fmt(s['smoothness_weight'])}, {fmt(s['smoothness_scale'])} | "
+            f"{fmt(s['divergence_penalty'])} | {sel['steps']:,.0f} | {value(p, 'rmse_mean', '.4f')} "
+            f"| {value(p, 'chattering_mean', '.0f')} | {sel['diverged_share']:.0%} |")
+    lines += ["", f"(`{data['command']}`.)"]
+    return "\n".join(lines) + "\n"
+
+
+LEARNED = ROOT / "docs" / "data" / "rotor_residual_analysis.json"
+
+
+def learned_markdown() -> str:
+    """The block ``rotor-benchmark-learned`` (from :data:`LEARNED`, scripts/rotor_residual_analysis.py):
+    how much of each channel's residual the disturbance, the position feedback and the reference
+    jerk explain (:mod:`agents.rotor_analysis`)."""
+    from agents.rotor_analysis import COLUMNS, GROUPS
+
+    UNITS = {"disturbance": "1", "error": "1/s²", "error_rate": "1/s", "acceleration": "1", "jerk": "s"}
+
+    data = json.loads(LEARNED.read_text())
+    lines = [f"The {len(data['per_seed'])} shipped residuals, {data['episodes']} analysis episodes each "
+             f"(seeds from {data['seeds_from']:,}); signals through the residual filter "
+             f"(β = {data['residual_filter']:g}); least squares on the steps flown, pooled over the seeds. R²: "
+             "the share of the residual's variance a fit explains; δ coefficient −1 would cancel the "
+             "disturbance exactly.", "",
+             "| channel | RMS residual [m/s²] | RMS disturbance [m/s²] | R² all | "
+             + " | ".join(f"R² {g} alone" for g in GROUPS) + " | "
+             + " | ".join(f"coef. {c} [{UNITS[c]}]" for c in COLUMNS) + " |",
+             "|---|---|---|---|" + "---|" * (len(GROUPS) + len(COLUMNS))]
+    for ch, f in data["pooled"].items():
+        lines.append(f"| {ch} | {f['rms_residual']:.3g} | {f['rms_disturbance']:.3g} | {f['r2']:.2f} | "
+                     + " | ".join(f"{f['r2_alone'][g]:.2f}" for g in GROUPS) + " | "
+                     + " | ".join(f"{f['coefficients'][c]:+.3g}" for c in COLUMNS) + " |")
+    words = []
+    for ch, f in data["pooled"].items():
+        best = max(f["r2_alone"], key=f["r2_alone"].get)
+        text = f"on {ch}, {best} explains the most alone (R² {f['r2_alone'][best]:.2f} of {f['r2']:.2f})"
+        if best == "reference jerk":
+            text += (f"; its coefficient, {1000 * f['coefficients']['jerk']:.0f} ms, is a lead of that much on "
+                     "the reference acceleration")
+        words.append(text)
+    lines += ["", "Read-out: " + "; ".join(words) + "."]
+    lines += ["", "Per seed, x channel: " + "; ".join(
+        f"seed {s['seed']}: R² {s['x']['r2']:.2f} (jerk alone {s['x']['r2_alone']['reference jerk']:.2f}, "
+        f"δ alone {s['x']['r2_alone']['disturbance']:.2f})"
+        for s in data["per_seed"]) + ".", "", f"(`{data['command']}`.)"]
+    return "\n".join(lines) + "\n"

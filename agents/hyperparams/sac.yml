@@ -51,12 +51,17 @@ QuadResidualBenchmark-v0: &residual
 # evaluation seeds, docs/RESIDUAL_RL.md): errors here are ~50 times the paper benchmark's, a
 # full episode costs ~4500, and with gamma 0.98 (horizon ~50 steps, what a position error
 # needs) the default penalty of 100 is less than the discounted cost of flying on; gamma 0.9
-# did not reduce the RMSE. The budget of every seed is 60k steps (the issue allows 300k).
+# did not reduce the RMSE. residual_filter 0.9: the action passes a first-order low-pass
+# (time constant ~0.1 s at 100 Hz) before it becomes the residual; without it the policy's
+# step-to-step jitter on the noisy measurements multiplied the rotor commands' chattering
+# (~+900 % over five seeds), with it the 60k-step pilot ended at the expert's chattering.
+# The budget of every seed is 100k steps (the issue allows 300k).
 QuadRotorResidualBenchmark-v0:
   <<: *residual
-  n_timesteps: !!float 6e4
+  n_timesteps: !!float 1e5
   gamma: 0.98
   env_kwargs:
+    residual_filter: 0.9
     residual_scale: [3, 3, 0.3, 0, 0, 0]
     smoothness_scale: [10, 10, 10, 1000000, 1000000, 1000000]
     reward_weights: {alive: 0.0, position: 60.0, attitude: 15.0, smoothness: 0.05, effort: 0.03, divergence: 1000.0}
