@@ -79,7 +79,8 @@ for item in args.pilots:
         pilots.append(pilot(label, Path(path)))
     else:
         sys.exit(f"error: expected LABEL=RUN_DIR with a quadtrack train or sweep folder, got {item!r}")
-data = {"pilots": pilots, "command": "python scripts/rotor_pilots.py " + " ".join(shlex.quote(a) for a in sys.argv[1:])}
+command = " ".join(["python scripts/rotor_pilots.py"] + [shlex.quote(a) for a in sys.argv[1:]])
+data = {"pilots": pilots, "command": command}
 rotor_report.PILOTS.write_text(json.dumps(data, indent=1) + "\n")
 print(rotor_report.pilots_markdown())
 print("rewrote:", ", ".join(docblocks.update_all()) or "nothing (up to date)")

@@ -31,7 +31,7 @@ spec = loaded[0][1]
 result = analyse([(seed, model, s) for model, s, seed, _ in loaded], spec.env_id, spec.env_kwargs,
                  episodes=args.episodes)
 result["models"] = [path for *_, path in loaded]
-result["command"] = "python scripts/rotor_residual_analysis.py " + " ".join(shlex.quote(a) for a in sys.argv[1:])
+result["command"] = " ".join(["python scripts/rotor_residual_analysis.py"] + [shlex.quote(a) for a in sys.argv[1:]])
 rotor_report.LEARNED.write_text(json.dumps(result, indent=1) + "\n")
 print(rotor_report.learned_markdown())
 print("rewrote:", ", ".join(docblocks.update_all()) or "nothing (up to date)")
