@@ -55,7 +55,9 @@ QuadResidualBenchmark-v0: &residual
 # (time constant ~0.1 s at 100 Hz) before it becomes the residual; without it the policy's
 # step-to-step jitter on the noisy measurements multiplied the rotor commands' chattering
 # (~+900 % over five seeds), with it the 60k-step pilot ended at the expert's chattering.
-# The budget of every seed is 100k steps (the issue allows 300k).
+# With the filter on, a smoothness weight of 0.2 (not the paper benchmark's 0.05) lowered both
+# the RMSE and the chattering in its seed-0 pilot. The budget of every seed is 100k steps
+# (the issue allows 300k).
 QuadRotorResidualBenchmark-v0:
   <<: *residual
   n_timesteps: !!float 1e5
@@ -64,7 +66,7 @@ QuadRotorResidualBenchmark-v0:
     residual_filter: 0.9
     residual_scale: [3, 3, 0.3, 0, 0, 0]
     smoothness_scale: [10, 10, 10, 1000000, 1000000, 1000000]
-    reward_weights: {alive: 0.0, position: 60.0, attitude: 15.0, smoothness: 0.05, effort: 0.03, divergence: 1000.0}
+    reward_weights: {alive: 0.0, position: 60.0, attitude: 15.0, smoothness: 0.2, effort: 0.03, divergence: 1000.0}
 
 # The same on the plain residual environment (give the scenario with --env-kwargs preset=...).
 QuadTrackingResidual-v0:
