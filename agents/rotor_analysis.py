@@ -32,7 +32,7 @@ import numpy as np
 
 ANALYSIS_SEED_BASE = 2_000_000   #: first seed of the analysis episodes (not training, tuning or held-out)
 CHANNELS = ("x", "y", "z")
-#: The regressor groups: name -> the columns of the design matrix (see :func:`_design`).
+#: The regressor groups: name -> the columns of :data:`COLUMNS` that :func:`fit` fits alone.
 GROUPS = {"disturbance": ("disturbance",), "feedback": ("error", "error_rate"),
           "reference acceleration": ("acceleration",), "reference jerk": ("jerk",)}
 COLUMNS = ("disturbance", "error", "error_rate", "acceleration", "jerk")
@@ -64,7 +64,7 @@ def record(env, policy, seeds) -> dict:
     has ended; returns per channel x, y, z the arrays (T, n) ``residual``, ``disturbance``,
     ``error``, ``error_rate``, ``acceleration`` (Γ_d''), ``jerk`` and the mask ``alive`` (T, n)
     of the steps each episode flew."""
-    batch = env.unwrapped.batch if hasattr(env, "unwrapped") else env.batch
+    batch = env.unwrapped.batch
     lanes, cfg, dt = batch.lanes, batch.config, float(batch.params.dt)
     n = len(seeds)
     obs, _ = env.reset(seed=[int(s) for s in seeds])
@@ -124,10 +124,10 @@ def analyse(models, env_id: str, env_kwargs: dict, episodes: int = 20) -> dict:
 
     seeds = [ANALYSIS_SEED_BASE + i for i in range(episodes)]
     per_seed, pooled = [], []
-    beta = None
+    beta = 0.0
     for seed, model, spec in models:
         env = make_vector_env(env_id, len(seeds), **env_kwargs)
-        beta = float(env.unwrapped.params.residual_filter) if hasattr(env, "unwrapped") else 0.0
+        beta = float(env.unwrapped.params.residual_filter)
         rec = record(env, model_policy(model, env.single_observation_space, spec.normalizer()), seeds)
         env.close()
         per_seed.append({"seed": int(seed), **fit(rec, beta)})
