@@ -1,0 +1,154 @@
+"""How often the rotor benchmark's residual loses an episode, on enough episodes to tell.
+
+The issue's target "no more diverged episodes than the expert" is judged on the 50 held-out
+episodes of ``scripts/rotor_benchmark_report.py``. The expert loses about one episode in a few
+hundred there, so 50 episodes (and 250 residual runs: 5 seeds x 50) cannot separate two rates of
+that size: one lost episode more or less decides the verdict. :func:`study` flies the expert
+and every shipped residual (``quadtrack evaluate --pretrained rotor``) on many more held-out
+episodes, seeds from :data:`STUDY_SEED_BASE` on (after the report's 50; never used in training,
+tuning or analysis), and compares the two rates on the same episodes:
+
+``expert`` / ``residual``
+    lost episodes, their share and its Wilson 95 % interval (the residual's pooled over seeds x
+    episodes: the five seeds fly the same episodes, so its interval treats correlated runs as
+    independent and is narrower than it should be; the paired difference below does not);
+``difference``
+    per episode, the share of the seeds whose residual lost it minus 1 if the expert lost it, 0
+    if not; its mean (residual rate - expert rate) with a bootstrap 95 % interval over the
+    episodes (:func:`agents.stats.bootstrap_ci`);
+``overlap``
+    (seed, episode) runs lost by both, by the residual only, and episodes lost by the expert
+    that every seed's residual flew;
+``relative_change``
+    the tail RMSE's and the chattering's ``residual / expert - 1`` per episode pair, as in the
+    report (two-level bootstrap over seeds and episodes): the headline numbers on 20 times more
+    episodes.
+
+``python scripts/rotor_divergence_study.py`` writes :data:`DATA`; :func:`markdown` renders the
+block ``rotor-benchmark-divergence`` of docs/RESIDUAL_RL.md, its sentence computed from the
+interval (so it can say "more", "fewer" or "no detectable difference").
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+DATA = ROOT / "docs" / "data" / "rotor_divergence_study.json"
+STUDY_SEED_BASE = 1_000_050  #: first seed: after the report's 50 held-out episodes (1,000,000 + k)
+DEFAULT_EPISODES = 1000
+
+
+def study(models: list, env_id: str, env_kwargs: dict, *, episodes: int = DEFAULT_EPISODES,
+          seed: int = STUDY_SEED_BASE) -> dict:
+    """The study's JSON (module docstring). ``models``: ``[(seed, model, spec)]`` as loaded by
+    :func:`agents.evaluate.load_pretrained_rotor` (``spec.normalizer()`` their observation
+    normalisation); every policy flies the same episodes ``seed .. seed + episodes - 1``."""
+    from agents.evaluate import (
+        PAIRED_KEYS,
+        episode_metrics,
+        evaluate_policy_on,
+        held_out_seeds,
+        model_policy,
+        zero_policy,
+    )
+    from agents.stats import paired_relative_change
+
+    seeds = held_out_seeds(seed, episodes)
+    expert_eps, dt = evaluate_policy_on(env_id, env_kwargs, seeds, lambda env: zero_policy(env.action_space))
+    expert_lost = np.array([e.diverged for e in expert_eps])
+    expert_rows = [episode_metrics(e, dt) for e in expert_eps]
+    lost, rows, groups = [], [], []
+    for train_seed, model, spec in models:
+        eps, _ = evaluate_policy_on(env_id, env_kwargs, seeds, lambda env, m=model, s=spec: model_policy(
+            m, env.single_observation_space, s.normalizer()))
+        lost.append([e.diverged for e in eps])
+        rows += [episode_metrics(e, dt) for e in eps]
+        groups += [train_seed] * len(eps)
+    lost = np.array(lost, dtype=bool)  # (seeds, episodes)
+    result = {"episodes": len(seeds), "seeds_from": seeds[0], "env_id": env_id,
+              "training_seeds": [s for s, _, _ in models]}
+    result.update(compare(expert_lost, lost, [s for s, _, _ in models], seeds))
+    column = lambda rs, k: [None if r is None else r[k] for r in rs]  # noqa: E731
+    result["relative_change"] = {
+        k: paired_relative_change(column(rows, k), column(expert_rows, k) * len(models),
+                                  groups=groups if len(models) > 1 else None)
+        for k in PAIRED_KEYS if k != "max_error"}
+    return result
+
+
+def compare(expert_lost, residual_lost, training_seeds: list, episode_seeds: list) -> dict:
+    """The counting part of :func:`study`: ``expert_lost`` (E,) and ``residual_lost`` (S, E)
+    bools of the same episodes -> ``expert``, ``residual``, ``per_seed``, ``difference``,
+    ``overlap`` (module docstring)."""
+    from agents.stats import bootstrap_ci, wilson_interval
+
+    e = np.asarray(expert_lost, dtype=bool)
+    r = np.asarray(residual_lost, dtype=bool)
+    if r.ndim != 2 or r.shape[1] != e.size:
+        raise ValueError(f"residual_lost must be (seeds, {e.size}), got {r.shape}")
+    n_seeds, n = r.shape
+    k_e, k_r = int(e.sum()), int(r.sum())
+    diff = r.mean(axis=0) - e
+    return {
+        "expert": {"lost": k_e, "runs": n, "share": k_e / n, "wilson95": wilson_interval(k_e, n)},
+        "residual": {"lost": k_r, "runs": n_seeds * n, "share": k_r / (n_seeds * n),
+                     "wilson95": wilson_interval(k_r, n_seeds * n)},
+        "per_seed": [{"seed": s, "lost": int(row.sum()), "share": float(row.mean())}
+                     for s, row in zip(training_seeds, r)],
+        "difference": {"mean": float(diff.mean()), "ci95": bootstrap_ci(diff)},
+        "overlap": {"both": int((r & e[None, :]).sum()), "residual_only": int((r & ~e[None, :]).sum()),
+                    "expert_only_saved_by_every_seed": int((e & ~r.any(axis=0)).sum()),
+                    "expert_lost_seeds": [int(s) for s, lost in zip(episode_seeds, e) if lost]},
+    }
+
+
+def verdict(difference: dict) -> str:
+    """``"more"``, ``"fewer"`` or ``"no detectable difference"``: the residual's rate of lost
+    episodes against the expert's, from the interval of their difference."""
+    lo, hi = difference["ci95"]
+    if lo > 0:
+        return "more"
+    if hi < 0:
+        return "fewer"
+    return "no detectable difference"
+
+
+def markdown() -> str:
+    """The block ``rotor-benchmark-divergence`` (from :data:`DATA`)."""
+    d = json.loads(DATA.read_text())
+    ex, res, diff = d["expert"], d["residual"], d["difference"]
+    pct = lambda v: f"{100 * v:.2f} %"  # noqa: E731
+    ci = lambda c: f"[{pct(c[0])}, {pct(c[1])}]"  # noqa: E731
+    word = verdict(diff)
+    lines = [f"{d['episodes']:,} more held-out episodes (seeds from {d['seeds_from']:,}), the expert and the "
+             f"{len(d['training_seeds'])} shipped residuals on the same episodes:", "",
+             "| policy | lost episodes | share | Wilson 95 % |", "|---|---|---|---|",
+             f"| expert | {ex['lost']} of {ex['runs']:,} | {pct(ex['share'])} | {ci(ex['wilson95'])} |",
+             f"| expert + residual (pooled over seeds) | {res['lost']} of {res['runs']:,} | {pct(res['share'])} | "
+             f"{ci(res['wilson95'])} |"]
+    lines += [f"| residual, seed {s['seed']} | {s['lost']} of {ex['runs']:,} | {pct(s['share'])} | |"
+              for s in d["per_seed"]]
+    ov = d["overlap"]
+    rc = d["relative_change"]
+    sentence = {"more": "the residual loses more episodes than the expert",
+                "fewer": "the residual loses fewer episodes than the expert",
+                "no detectable difference": "the two rates are not distinguishable at this sample size"}[word]
+    lines += ["", f"Residual rate − expert rate, paired by episode: {pct(diff['mean'])}, 95 % bootstrap interval "
+              f"{ci(diff['ci95'])}: **{sentence}**. Of the residual's {res['lost']} lost runs (seed, episode), "
+              f"{ov['both']} are on episodes the expert loses too and {ov['residual_only']} on episodes it flies; "
+              f"{ov['expert_only_saved_by_every_seed']} of the expert's {ex['lost']} lost episodes are flown by "
+              "every seed's residual.",
+              f"On the same episodes the residual's tail RMSE changes by {_rel(rc['rmse'])} and its chattering by "
+              f"{_rel(rc['chattering'])} against the expert (two-level bootstrap over seeds and episodes).",
+              "", f"(`{d['command']}`; data: docs/data/{DATA.name}.)"]
+    return "\n".join(lines) + "\n"
+
+
+def _rel(r: dict) -> str:
+    if r.get("mean") is None:
+        return "n/a"
+    return f"{r['mean']:+.1%} [{r['ci95'][0]:+.1%}, {r['ci95'][1]:+.1%}] ({r['pairs']:,} pairs)"

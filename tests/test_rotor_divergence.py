@@ -1,0 +1,57 @@
+"""agents.rotor_divergence: lost episodes of the rotor residual against the expert.
+
+Claims checked: the counts, the paired difference and the overlap follow the per-run flags; the
+verdict can come out "more", "fewer" or "no detectable difference"; a study on real episodes
+counts what the evaluation's episodes say.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from agents.rotor_divergence import compare, study, verdict
+
+
+def test_compare_counts_pairs_and_overlap():
+    expert = np.array([True, False, False, True, False])
+    residual = np.array([[True, False, True, False, False],
+                         [False, False, True, False, False]])
+    out = compare(expert, residual, [0, 100], list(range(10, 15)))
+    assert out["expert"]["lost"] == 2 and out["expert"]["runs"] == 5
+    assert out["residual"]["lost"] == 3 and out["residual"]["runs"] == 10
+    assert [s["lost"] for s in out["per_seed"]] == [2, 1]
+    # per episode: mean over seeds minus the expert's flag
+    assert out["difference"]["mean"] == pytest.approx(np.mean([0.5 - 1, 0, 1, 0 - 1, 0]))
+    assert out["overlap"] == {"both": 1, "residual_only": 2, "expert_only_saved_by_every_seed": 1,
+                              "expert_lost_seeds": [10, 13]}
+    with pytest.raises(ValueError, match="residual_lost must be"):
+        compare(expert, residual[:, :4], [0, 100], list(range(5)))
+
+
+def test_verdict_can_say_more_fewer_or_neither():
+    n = 400
+    none = np.zeros(n, dtype=bool)
+    many = np.zeros(n, dtype=bool)
+    many[::4] = True
+    assert verdict(compare(none, many[None, :], [0], list(range(n)))["difference"]) == "more"
+    assert verdict(compare(many, none[None, :], [0], list(range(n)))["difference"]) == "fewer"
+    assert verdict(compare(many, many[None, :], [0], list(range(n)))["difference"]) == "no detectable difference"
+
+
+def test_study_counts_the_evaluation_episodes():
+    from agents.evaluate import evaluate_policy_on, load_pretrained_rotor, model_policy, zero_policy
+
+    model, spec, seed, _ = load_pretrained_rotor()[0]
+    kwargs = {**spec.env_kwargs, "duration": 0.3}
+    out = study([(seed, model, spec)], spec.env_id, kwargs, episodes=4, seed=1_000_050)
+    assert out["episodes"] == 4 and out["training_seeds"] == [seed]
+    seeds = list(range(1_000_050, 1_000_054))
+    eps, _ = evaluate_policy_on(spec.env_id, kwargs, seeds,
+                                lambda env: model_policy(model, env.single_observation_space, spec.normalizer()))
+    expert, _ = evaluate_policy_on(spec.env_id, kwargs, seeds, lambda env: zero_policy(env.action_space))
+    assert out["residual"]["lost"] == sum(e.diverged for e in eps)
+    assert out["expert"]["lost"] == sum(e.diverged for e in expert)
+    assert out["relative_change"]["rmse"]["pairs"] == sum(not (a.diverged or b.diverged) for a, b in zip(eps, expert))
+    with pytest.raises(ValueError, match="evaluation seeds must be"):
+        study([(seed, model, spec)], spec.env_id, kwargs, episodes=2, seed=10)
