@@ -10,7 +10,11 @@
     often than the expert), never on the held-out episodes.
 ``geometric``
     The geometric controller (Lee et al. 2010) in the expert's place with a zero residual
-    (rotor plant only; the same delay compensation as the expert's).
+    (rotor plant only; the same delay compensation as the expert's), with the vehicle's preset
+    gains (:data:`controllers.geometric.GAINS`) or gains given by loop bandwidths:
+    :func:`geometric_gains` (critically damped loops) and :func:`tune_geometric`, the grid
+    :data:`GEOMETRIC_GRID` on the training seeds with the low-pass rule (the smallest mean tail
+    RMSE among the settings that do not diverge more often than the expert).
 
 Both are policies for :func:`agents.evaluate.run_episodes`: ``factory(env) -> policy(obs)``.
 """
@@ -52,10 +56,51 @@ def lowpass_factory(alpha: float):
     return factory
 
 
-def geometric_env_kwargs(env_kwargs: dict) -> dict:
+def geometric_env_kwargs(env_kwargs: dict, gains: dict | None = None) -> dict:
     """The keywords of the geometric baseline's episodes: the scenario with the geometric
-    controller as the expert (its own gains)."""
-    return {**env_kwargs, "expert": "geometric", "expert_kwargs": {}}
+    controller as the expert, with its preset gains or ``gains`` (its keyword arguments kx, kv,
+    kr, kw, filter_frequency)."""
+    return {**env_kwargs, "expert": "geometric", "expert_kwargs": dict(gains or {})}
+
+
+#: Loop bandwidths [rad/s] of :func:`tune_geometric`'s grid: position, attitude, command filter.
+#: It holds the crazyflie preset (10, 40, 35).
+GEOMETRIC_GRID = {"position": (2.0, 3.0, 4.0, 5.0, 6.0, 8.0, 10.0), "attitude": (8.0, 12.0, 16.0, 24.0, 32.0, 40.0),
+                  "filter": (10.0, 20.0, 35.0)}
+
+
+def geometric_gains(position: float, attitude: float, filter_frequency: float) -> dict:
+    """The geometric controller's gains of critically damped loops of the given bandwidths
+    [rad/s] (per unit mass and inertia: kx = w_p^2, kv = 2 w_p, kr = w_a^2, kw = 2 w_a) and its
+    command filter's w_f."""
+    return {"kx": position ** 2, "kv": 2.0 * position, "kr": attitude ** 2, "kw": 2.0 * attitude,
+            "filter_frequency": float(filter_frequency)}
+
+
+def tune_geometric(env_id: str, env_kwargs: dict, grid: dict = GEOMETRIC_GRID, seeds=TUNING_SEEDS) -> dict:
+    """``{"gains", "bandwidths", "seeds", "expert_diverged", "expert_rmse", "table": [{"position", "attitude",
+    "filter", "rmse", "diverged"}]}``: the grid's best setting on the training-range ``seeds``
+    (module docstring); ``gains`` None if every setting diverges more often than the expert."""
+    import itertools
+
+    from agents.evaluate import episode_metrics, evaluate_policy_on, zero_policy
+
+    def fly(kwargs):
+        eps, dt = evaluate_policy_on(env_id, kwargs, list(seeds), lambda env: zero_policy(env.action_space))
+        rmse = [r["rmse"] for r in (episode_metrics(e, dt) for e in eps) if r is not None]
+        return (float(np.mean(rmse)) if rmse else None), int(sum(e.diverged for e in eps))
+
+    expert_rmse, expert_diverged = fly(env_kwargs)
+    table = []
+    for wp, wa, wf in itertools.product(grid["position"], grid["attitude"], grid["filter"]):
+        rmse, diverged = fly(geometric_env_kwargs(env_kwargs, geometric_gains(wp, wa, wf)))
+        table.append({"position": wp, "attitude": wa, "filter": wf, "rmse": rmse, "diverged": diverged})
+    ok = [r for r in table if r["rmse"] is not None and r["diverged"] <= expert_diverged]
+    best = min(ok, key=lambda r: r["rmse"]) if ok else None
+    return {"gains": geometric_gains(best["position"], best["attitude"], best["filter"]) if best else None,
+            "bandwidths": None if best is None else {k: best[k] for k in ("position", "attitude", "filter")},
+            "seeds": [int(seeds[0]), int(seeds[-1])], "expert_diverged": expert_diverged, "expert_rmse": expert_rmse,
+            "table": table}
 
 
 def tune_lowpass(env_id: str, env_kwargs: dict, alphas=LOWPASS_ALPHAS, seeds=TUNING_SEEDS) -> dict:

@@ -261,7 +261,7 @@ def _pooled(episode_sets: list, dt: float, labels: list) -> tuple[dict, list, li
 def evaluate_models(env_id: str, env_kwargs: dict, models: list, *, episodes: int = 20,
                     seed: int = HELDOUT_SEED_BASE, pure_rl: list = (), pure_rl_env_id: str = PURE_RL_ENV_ID,
                     pure_rl_kwargs: dict | None = None, baselines: tuple = (), lowpass_alpha: float | None = None,
-                    ) -> dict:
+                    geometric_gains: dict | None = None) -> dict:
     """The evaluation JSON of a set of trained residual models (training seeds) on the same
     held-out episodes: :func:`evaluate`'s ``{"episodes", "policies"}``, the residual and pure RL
     pooled over seeds x episodes (each policy's ``"aggregate"``), plus
@@ -278,7 +278,10 @@ def evaluate_models(env_id: str, env_kwargs: dict, models: list, *, episodes: in
     ``"pure_rl_per_seed"``
         per pure-RL model: its seed, path and summary;
     ``"lowpass"``
-        the tuned alpha and its tuning table (when the low-pass baseline is flown).
+        the tuned alpha and its tuning table (when the low-pass baseline is flown);
+    ``"geometric"``
+        ``{"gains": ...}``, the geometric baseline's gains (None: its vehicle's preset; else
+        ``geometric_gains``, e.g. :func:`agents.baselines.tune_geometric`'s).
     """
     from agents.baselines import geometric_env_kwargs, lowpass_factory, tune_lowpass
     from agents.stats import paired_relative_change
@@ -322,7 +325,8 @@ def evaluate_models(env_id: str, env_kwargs: dict, models: list, *, episodes: in
             result["lowpass"] = tuning
             eps, _ = evaluate_policy_on(env_id, env_kwargs, seeds, lowpass_factory(tuning["alpha"]))
         elif name == "geometric":
-            eps, _ = evaluate_policy_on(env_id, geometric_env_kwargs(env_kwargs), seeds,
+            result["geometric"] = {"gains": None if geometric_gains is None else dict(geometric_gains)}
+            eps, _ = evaluate_policy_on(env_id, geometric_env_kwargs(env_kwargs, geometric_gains), seeds,
                                         lambda env: zero_policy(env.action_space))
         else:
             raise ValueError(f"unknown baseline {name!r}")

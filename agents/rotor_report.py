@@ -27,7 +27,9 @@ MAX_WALL = 45 * 60           #: seconds per seed
 
 
 def verdicts(data: dict) -> list[tuple[str, str, str]]:
-    """``(target, measured, "met" | "not met")`` for each judged target."""
+    """``(target, measured, "met" | "not met")`` for each judged target (``data``: the report's
+    JSON, plus ``"tuned_geometric"``, the RMSE change against the tuned geometric baseline, where
+    that study has been run: :func:`markdown` adds it)."""
     ev = data["evaluation"]
     pol = ev["policies"]
     rc = ev.get("relative_change", {})
@@ -46,6 +48,10 @@ def verdicts(data: dict) -> list[tuple[str, str, str]]:
         rr = ev.get("relative_change_to", {}).get(name, {}).get("rmse", {})
         out.append((f"RMSE below the {name} baseline's (paired, episodes both fly)", _rel(rr),
                     "met" if rr.get("mean") is not None and rr["mean"] < 0 else "not met"))
+    tuned = data.get("tuned_geometric")
+    if tuned is not None:
+        out.append(("RMSE below the geometric baseline's with gains tuned on training seeds "
+                    "(scripts/rotor_geometric_tuning.py)", _rel(tuned), "met" if tuned["mean"] < 0 else "not met"))
     for sweep in ("residual_sweep", "pure_sweep"):
         trials = data.get(sweep, [])
         steps = max((t.get("timesteps") or 0 for t in trials), default=0)
@@ -54,6 +60,17 @@ def verdicts(data: dict) -> list[tuple[str, str, str]]:
                     f"{steps:,} steps, at most {wall / 60:.1f} min", "met" if steps <= MAX_STEPS and wall <= MAX_WALL
                     else "not met"))
     return out
+
+
+def _tuned_geometric() -> dict | None:
+    """The residual's paired RMSE change against the tuned geometric baseline
+    (agents.rotor_geometric), if that study has been run and a setting qualified."""
+    from agents.rotor_geometric import DATA as GEOMETRIC
+
+    if not GEOMETRIC.exists():
+        return None
+    ev = json.loads(GEOMETRIC.read_text()).get("evaluation")
+    return None if ev is None else ev["relative_change_to"]["geometric"]["rmse"]
 
 
 def _rel(d: dict) -> str:
@@ -70,6 +87,7 @@ def _stat(s: dict) -> str:
 def markdown() -> str:
     """The block ``rotor-benchmark-results`` (from :data:`DATA`)."""
     data = json.loads(DATA.read_text())
+    data["tuned_geometric"] = _tuned_geometric()
     ev = data["evaluation"]
     seeds = len(ev.get("per_seed", []))
     lines = [f"{ev['episodes']} held-out episodes (seeds from 1,000,000), residual and pure RL over "

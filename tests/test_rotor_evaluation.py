@@ -99,6 +99,9 @@ def test_verdicts_can_come_out_either_way():
     assert set(good.values()) == {"met"}
     bad = verdicts(_data(-0.3, [-0.4, -0.05], res_div=0.1, chat=0.2, lowpass=0.1, geometric=0.3, wall=3000))
     assert [v for _, _, v in bad] == ["not met"] * 7
+    tuned = {t: v for t, _, v in verdicts({**_data(-0.3, [-0.35, -0.2]), "tuned_geometric": {
+        "mean": 0.2, "ci95": [0.1, 0.3], "pairs": 50}})}
+    assert len(tuned) == 8 and [v for t, v in tuned.items() if "tuned" in t] == ["not met"]
     d = _data(-0.2, [-0.3, -0.15])
     assert verdicts(d)[0][2] == "not met"  # -20 % misses -25 %
     d2 = copy.deepcopy(d)
@@ -119,3 +122,60 @@ def test_pretrained_rotor_policies_are_the_five_seeds(capsys):
     with pytest.raises(SystemExit) as exc:  # argparse's choices: usage line and status 2
         main(["evaluate", "--pretrained", "moon"])
     assert exc.value.code == 2
+
+
+def test_geometric_gains_are_critically_damped_loops_and_the_preset_is_on_the_grid():
+    from agents.baselines import GEOMETRIC_GRID, geometric_env_kwargs, geometric_gains
+    from agents.rotor_geometric import PRESET
+    from controllers.geometric import GAINS
+
+    assert geometric_gains(PRESET["position"], PRESET["attitude"], PRESET["filter"]) == GAINS["crazyflie"]
+    assert all(PRESET[k] in GEOMETRIC_GRID[k] for k in PRESET)
+    g = geometric_gains(3.0, 12.0, 20.0)
+    assert g["kv"] ** 2 == 4 * g["kx"] and g["kw"] ** 2 == 4 * g["kr"]
+    assert geometric_env_kwargs({"duration": 1.0}, g) == {"duration": 1.0, "expert": "geometric", "expert_kwargs": g}
+    assert geometric_env_kwargs({})["expert_kwargs"] == {}
+
+
+def test_tune_geometric_applies_the_lowpass_rule():
+    from agents.baselines import geometric_gains, tune_geometric
+
+    grid = {"position": (2.0, 10.0), "attitude": (40.0,), "filter": (35.0,)}
+    out = tune_geometric(ENV, SHORT, grid=grid, seeds=(500_000, 500_001, 500_002))
+    assert [(r["position"], r["attitude"], r["filter"]) for r in out["table"]] == [(2.0, 40.0, 35.0),
+                                                                                   (10.0, 40.0, 35.0)]
+    ok = [r for r in out["table"] if r["rmse"] is not None and r["diverged"] <= out["expert_diverged"]]
+    if ok:
+        best = min(ok, key=lambda r: r["rmse"])
+        assert out["gains"] == geometric_gains(best["position"], best["attitude"], best["filter"])
+    else:
+        assert out["gains"] is None and out["bandwidths"] is None
+    assert out["seeds"] == [500_000, 500_002]
+
+
+def test_evaluate_models_flies_the_given_geometric_gains():
+    from agents.baselines import geometric_gains
+
+    models = [TrainedModel(ConstantModel(np.zeros(6)), None, 0, "m0")]
+    slow = geometric_gains(2.0, 16.0, 20.0)
+    a = evaluate_models(ENV, SHORT, models, episodes=2, seed=1_000_000, baselines=("geometric",))
+    b = evaluate_models(ENV, SHORT, models, episodes=2, seed=1_000_000, baselines=("geometric",),
+                        geometric_gains=slow)
+    assert a["geometric"] == {"gains": None} and b["geometric"] == {"gains": slow}
+    assert a["policies"]["geometric"] != b["policies"]["geometric"]
+
+
+def test_geometric_study_block_says_when_nothing_qualifies(tmp_path, monkeypatch):
+    import json
+
+    from agents import rotor_geometric
+
+    row = {"position": 10.0, "attitude": 40.0, "filter": 35.0, "rmse": 0.02, "diverged": 9}
+    data = {"tuning": {"gains": None, "bandwidths": None, "seeds": [500_000, 500_031], "expert_diverged": 1,
+                       "expert_rmse": 0.08, "table": [row]}, "evaluation": None, "command": "x"}
+    path = tmp_path / "g.json"
+    path.write_text(json.dumps(data))
+    monkeypatch.setattr(rotor_geometric, "DATA", path)
+    text = rotor_geometric.markdown()
+    assert "0 of the 1 settings lose no more episodes" in text and "None qualifies" in text
+    assert "| preset | 10 / 40 / 35 | 9 | 0.020 |" in text
