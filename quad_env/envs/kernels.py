@@ -503,11 +503,11 @@ def _observe(data, reset, active, lo, hi):
             continue
         r = lanes.reference[b]
         k = lanes.step[b]
-        row = cfg.ref_tables[r, k]
+        tab = cfg.ref_tables  # (indexed, not sliced: a row view would count references per drone)
         from_expert = reuse and scr.expert_ran[b]
         for j in range(6):
-            e = lanes.meas[j, b] - row[j]
-            de = lanes.meas[6 + j, b] - row[6 + j]
+            e = lanes.meas[j, b] - tab[r, k, j]
+            de = lanes.meas[6 + j, b] - tab[r, k, 6 + j]
             s = scr.sliding[j, b] if from_expert else de + p2_scalar(e, cfg.surface)
             obs[b, OBS_ERROR + j] = _clip(e, clip)
             obs[b, OBS_RATE + j] = _clip(de, clip)
@@ -515,9 +515,9 @@ def _observe(data, reset, active, lo, hi):
         for j in range(3):
             obs[b, OBS_ATTITUDE + j] = _clip(lanes.meas[3 + j, b], clip)
         for j in range(6):
-            obs[b, OBS_REF_VELOCITY + j] = _clip(row[6 + j], clip)
+            obs[b, OBS_REF_VELOCITY + j] = _clip(tab[r, k, 6 + j], clip)
         for j in range(6):
-            obs[b, OBS_REF_ACCEL + j] = _clip(row[12 + j] / cfg.ref_accel_scale, clip)
+            obs[b, OBS_REF_ACCEL + j] = _clip(tab[r, k, 12 + j] / cfg.ref_accel_scale, clip)
         for j in range(6):
             obs[b, OBS_PREV_ACTION + j] = lanes.action_prev[j, b]
         if cfg.residual:
@@ -589,15 +589,18 @@ def _fill_reference(data, lo, hi, ahead=0):
     predict) and the next-sample rows one step later (both clipped to the table)."""
     cfg, lanes, scr = data.config, data.lanes, data.scratch
     last = cfg.ref_tables.shape[1] - 1
-    for j in range(18):  # row by row: the lane rows are written contiguously
-        for b in range(*lane_range(lo, hi)):
-            k = lanes.step[b]
-            scr.reference[j, b] = cfg.ref_tables[lanes.reference[b], min(k + ahead if k >= ahead else k, last), j]
-    for j in range(12):  # (at the truncation step the command is never applied)
-        for b in range(*lane_range(lo, hi)):
-            k = lanes.step[b]
-            k_next = min(min(k + ahead if k >= ahead else k, last) + 1, last)
-            scr.reference[REF_NEXT + j, b] = cfg.ref_tables[lanes.reference[b], k_next, j]
+    ref = scr.reference
+    # drone by drone: each drone's two table rows are read contiguously and its indices
+    # computed once (row by row, the gather recomputed them for each of the 30 rows)
+    for b in range(*lane_range(lo, hi)):
+        k = lanes.step[b]
+        k_now = min(k + ahead if k >= ahead else k, last)
+        k_next = min(k_now + 1, last)  # (at the truncation step the command is never applied)
+        r = lanes.reference[b]
+        for j in range(18):
+            ref[j, b] = cfg.ref_tables[r, k_now, j]
+        for j in range(12):
+            ref[REF_NEXT + j, b] = cfg.ref_tables[r, k_next, j]
 
 
 @jit
