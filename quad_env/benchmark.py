@@ -128,9 +128,12 @@ def readme_table() -> str:
     rows = [("closed loop, one drone (ARPTNSMC + RK4, 1 substep, dt = 1 ms)",
              rate(r["single_drone_steps_per_s"]) + " steps/s",
              f"≥ 200,000: {verdict(r['single_drone_steps_per_s'], 2e5)}")]
+    target = f"≥ 2 M at 4096: {verdict(batch.get(4096, 0.0), 2e6)}"
+    if batch.get(1024) and batch.get(4096):  # issue 13: no drop with N
+        scaling = batch[4096] / batch[1024]
+        target += f"; 4096 not below 1024: {scaling:.2f} ×, {verdict(scaling, 1.0)}"
     rows.append(("closed loop, " + " / ".join(str(n) for n in batch) + " drones",
-                 " / ".join(rate(v) for v in batch.values()) + " drone-steps/s",
-                 f"≥ 2 M at 4096: {verdict(batch.get(4096, 0.0), 2e6)}"))
+                 " / ".join(rate(v) for v in batch.values()) + " drone-steps/s", target))
     if peer:
         ratio = batch.get(4096, 0.0) / peer[4096] if peer.get(4096) else float("nan")
         rows.append((f"{r['peer']['name']}, same run, " + " / ".join(str(n) for n in peer) + " drones",

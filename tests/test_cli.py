@@ -240,6 +240,10 @@ def test_bench_measures_the_peer_in_the_same_run_and_the_readme_table_judges_it(
     assert "1.67 ×, **not met**" in table  # 5 M / 3 M < 2
     assert "0.60 ×, **not met**" in table  # vector env 3 M / closed loop 5 M < 0.7
     assert "≥ 60,000: met" in table
+    assert "4096 not below 1024: 1.25 ×, met" in table  # 5 M / 4 M
+    fake["batch"] = [{"n": 1024, "drone_steps_per_s": 6.0e6}, {"n": 4096, "drone_steps_per_s": 5.0e6}]
+    rc, _, _ = run_cli(capsys, "bench", "--quick", "--json", "--peer-python", sys.executable, "--save", str(saved))
+    assert rc == 0 and "4096 not below 1024: 0.83 ×, **not met**" in quad_env.benchmark.readme_table()
     # the peer missing: said so, not a ratio
     monkeypatch.setattr(quad_env.benchmark, "peer_rate", lambda python, n: None)
     rc, out, _ = run_cli(capsys, "bench", "--quick", "--json", "--peer-python", sys.executable)
