@@ -62,7 +62,7 @@ def np_p2(xi, tp, alpha, beta, eps1, slope=False):
     i2 = (alpha - 1) * eps1 ** (alpha - 2) + (beta - 1) * eps1 ** (beta - 2)
     a = np.abs(xi)
     outer = a > eps1
-    with np.errstate(divide="ignore", invalid="ignore"):
+    with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
         if slope:
             return np.where(outer, k * (alpha * a ** (alpha - 1) + beta * a ** (beta - 1)),
                             k * (i1 + 2 * i2 * a))
