@@ -77,14 +77,19 @@ def markdown() -> str:
     bw = tu["bandwidths"]
     geo, exp = ev["policies"]["geometric"], ev["policies"]["expert"]
     rc = ev["relative_change_to"]["geometric"]["rmse"]
-    word = "lower" if rc["mean"] < 0 else "higher"
     better = min(ok, key=lambda r: r["rmse"])
+    held_out = (f"On the {ev['episodes']} held-out episodes it loses {geo['diverged_share']:.0%} (the expert "
+                f"{exp['diverged_share']:.0%})")
+    if rc.get("mean") is None:  # it, or the residuals, lost every held-out episode
+        held_out += "; no held-out episode is flown by both it and a residual, so there is no paired comparison."
+    else:
+        word = "lower" if rc["mean"] < 0 else "higher"
+        held_out += (f" with a tail RMSE of {geo['rmse']['mean']:.4f} m against the expert's "
+                     f"{exp['rmse']['mean']:.4f} m; the residual's is {abs(rc['mean']):.1%} {word} than the tuned "
+                     f"geometric controller's, paired by episode ({rc['mean']:+.1%} [{rc['ci95'][0]:+.1%}, "
+                     f"{rc['ci95'][1]:+.1%}], {rc['pairs']} pairs).")
     lines += [f"The selected one is {_setting(better)} (tail RMSE {rmse(better['rmse'])} m on the training seeds, "
-              f"the expert's {rmse(tu['expert_rmse'])} m). On the {ev['episodes']} held-out episodes it loses "
-              f"{geo['diverged_share']:.0%} (the expert {exp['diverged_share']:.0%}) with a tail RMSE of "
-              f"{geo['rmse']['mean']:.4f} m against the expert's {exp['rmse']['mean']:.4f} m; the residual's is "
-              f"{abs(rc['mean']):.1%} {word} than the tuned geometric controller's, paired by episode "
-              f"({rc['mean']:+.1%} [{rc['ci95'][0]:+.1%}, {rc['ci95'][1]:+.1%}], {rc['pairs']} pairs).",
+              f"the expert's {rmse(tu['expert_rmse'])} m). " + held_out,
               "", f"(`{d['command']}`; tuning grid: agents.baselines.GEOMETRIC_GRID, gains "
               f"kx = {bw['position']:g}², kv = 2·{bw['position']:g}, kr = {bw['attitude']:g}², "
               f"kw = 2·{bw['attitude']:g}, w_f = {bw['filter']:g}.)"]

@@ -50,8 +50,9 @@ def verdicts(data: dict) -> list[tuple[str, str, str]]:
                     "met" if rr.get("mean") is not None and rr["mean"] < 0 else "not met"))
     tuned = data.get("tuned_geometric")
     if tuned is not None:
+        beaten = tuned.get("mean") is not None and tuned["mean"] < 0  # (None: no episode both fly)
         out.append(("RMSE below the geometric baseline's with gains tuned on training seeds "
-                    "(scripts/rotor_geometric_tuning.py)", _rel(tuned), "met" if tuned["mean"] < 0 else "not met"))
+                    "(scripts/rotor_geometric_tuning.py)", _rel(tuned), "met" if beaten else "not met"))
     for sweep in ("residual_sweep", "pure_sweep"):
         trials = data.get(sweep, [])
         steps = max((t.get("timesteps") or 0 for t in trials), default=0)

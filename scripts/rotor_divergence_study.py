@@ -23,7 +23,7 @@ parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
 parser.add_argument("--episodes", type=int, default=rotor_divergence.DEFAULT_EPISODES)
 args = parser.parse_args()
 if args.episodes < 2:
-    sys.exit("error: --episodes must be at least 2")
+    parser.error("--episodes must be at least 2")  # (exit status 2)
 torch.set_num_threads(1)
 loaded = load_pretrained_rotor()
 spec = loaded[0][1]

@@ -55,3 +55,16 @@ def test_study_counts_the_evaluation_episodes():
     assert out["relative_change"]["rmse"]["pairs"] == sum(not (a.diverged or b.diverged) for a, b in zip(eps, expert))
     with pytest.raises(ValueError, match="evaluation seeds must be"):
         study([(seed, model, spec)], spec.env_id, kwargs, episodes=2, seed=10)
+
+
+@pytest.mark.parametrize("script", ["rotor_divergence_study.py", "rotor_geometric_tuning.py"])
+def test_the_study_scripts_refuse_bad_input_with_status_2(script):
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parent.parent / "scripts" / script
+    proc = subprocess.run([sys.executable, str(path), "--episodes", "1"], capture_output=True, text=True,
+                          timeout=120)
+    assert proc.returncode == 2 and "--episodes must be at least 2" in proc.stderr
+    assert "Traceback" not in proc.stderr

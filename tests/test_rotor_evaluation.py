@@ -102,6 +102,9 @@ def test_verdicts_can_come_out_either_way():
     tuned = {t: v for t, _, v in verdicts({**_data(-0.3, [-0.35, -0.2]), "tuned_geometric": {
         "mean": 0.2, "ci95": [0.1, 0.3], "pairs": 50}})}
     assert len(tuned) == 8 and [v for t, v in tuned.items() if "tuned" in t] == ["not met"]
+    unpaired = {t: v for t, _, v in verdicts({**_data(-0.3, [-0.35, -0.2]), "tuned_geometric": {
+        "mean": None, "ci95": [None, None], "pairs": 0}})}  # no episode flown by both
+    assert [v for t, v in unpaired.items() if "tuned" in t] == ["not met"]
     d = _data(-0.2, [-0.3, -0.15])
     assert verdicts(d)[0][2] == "not met"  # -20 % misses -25 %
     d2 = copy.deepcopy(d)
@@ -179,3 +182,15 @@ def test_geometric_study_block_says_when_nothing_qualifies(tmp_path, monkeypatch
     text = rotor_geometric.markdown()
     assert "0 of the 1 settings lose no more episodes" in text and "None qualifies" in text
     assert "| preset | 10 / 40 / 35 | 9 | 0.020 |" in text
+    # a setting qualifies, but no held-out episode is flown by both it and a residual
+    good = {"position": 2.0, "attitude": 16.0, "filter": 20.0, "rmse": 0.4, "diverged": 1}
+    data["tuning"].update(gains={"kx": 4.0}, bandwidths={"position": 2.0, "attitude": 16.0, "filter": 20.0},
+                          table=[row, good])
+    data["evaluation"] = {"episodes": 50, "policies": {"geometric": {"diverged_share": 1.0, "rmse": {"mean": None}},
+                                                       "expert": {"diverged_share": 0.0, "rmse": {"mean": 0.08}}},
+                          "relative_change_to": {"geometric": {"rmse": {"mean": None, "ci95": [None, None],
+                                                                        "pairs": 0}}}}
+    path.write_text(json.dumps(data))
+    text = rotor_geometric.markdown()
+    assert "The selected one is 2 / 16 / 20" in text and "it loses 100% (the expert 0%)" in text
+    assert "there is no paired comparison" in text
