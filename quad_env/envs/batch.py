@@ -98,8 +98,8 @@ class DroneBatch:
             disturbance=np.zeros((sub, 3, 6, w)), reference=np.zeros((REF_ROWS, w)), expert_u=np.zeros((6, w)),
             sliding=np.zeros((6, w)), singular=np.zeros(w, dtype=np.bool_), terms=model_terms(w),
             bad=np.zeros(w, dtype=np.bool_), stepped=np.zeros(w, dtype=np.bool_),
-            expert_ran=np.zeros(w, dtype=np.bool_), effort=np.zeros(w), smooth=np.zeros(w), e_pos=np.zeros(w),
-            e_att=np.zeros(w), e_vel=np.zeros(w), predicted=np.zeros((n_state, w)),
+            expert_ran=np.zeros(w, dtype=np.bool_), effort=np.zeros(w), smooth=np.zeros(w),
+            predicted=np.zeros((n_state, w)),
             pred_held=np.zeros((n_held, w)), pred_work=rk4_work(n_state, w), pred_command=np.zeros((6, w)),
             pred_zero=np.zeros((sub, 3, 6, w)))
 

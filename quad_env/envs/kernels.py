@@ -125,9 +125,6 @@ class EnvScratch(NamedTuple):
     expert_ran: np.ndarray  #: (N,) bool: the expert's command is valid
     effort: np.ndarray      #: (N,) sum of squared actions
     smooth: np.ndarray      #: (N,) sum of squared normalised command changes
-    e_pos: np.ndarray       #: (N,) squared clipped position error
-    e_att: np.ndarray       #: (N,) squared clipped attitude error
-    e_vel: np.ndarray       #: (N,) squared clipped rate error
     predicted: np.ndarray   #: (n_state, N) rotors, delay compensation: the state the expert acts on
     pred_held: np.ndarray   #: the predictor's plant scratch: held values, RK4 work, zero disturbance
     pred_work: RK4Work
@@ -439,6 +436,10 @@ def _after_plant(data, reset, active, lo, hi):
     """Phase 2 of the stepped drones, after the plant: divergence (back to the last state),
     the step count, the safe box and the reward's error terms; then the measurement."""
     cfg, lanes, out, scr = data.config, data.lanes, data.outputs, data.scratch
+    tab = cfg.ref_tables
+    w = cfg.reward
+    n_act = float(cfg.action_scale.shape[0])
+    # drone by drone, in one pass: each drone's table row is read contiguously, its indices found once
     for b in range(*lane_range(lo, hi)):
         if not _stepped(reset, active, b):
             continue
@@ -451,20 +452,17 @@ def _after_plant(data, reset, active, lo, hi):
             for j in range(lanes.x.shape[0]):
                 lanes.x[j, b] = scr.last[j, b]
         lanes.step[b] += 1
-        scr.e_pos[b] = 0.0
-        scr.e_att[b] = 0.0
-        scr.e_vel[b] = 0.0
-    for j in range(6):
-        lim = cfg.position_limit if j < 3 else cfg.attitude_limit
-        vlim = cfg.speed_limit if j < 3 else cfg.rate_limit
-        tracked = cfg.tracked[j]  # 0 for phi, theta on the rotor plant (their reference rows are 0)
-        for b in range(*lane_range(lo, hi)):
-            if not _stepped(reset, active, b):
-                continue
-            r = lanes.reference[b]
-            k1 = lanes.step[b]
-            e = lanes.x[j, b] - cfg.ref_tables[r, k1, j]
-            de = lanes.x[6 + j, b] - cfg.ref_tables[r, k1, 6 + j]
+        r = lanes.reference[b]
+        k1 = lanes.step[b]
+        e_pos = 0.0
+        e_att = 0.0
+        e_vel = 0.0
+        for j in range(6):
+            lim = cfg.position_limit if j < 3 else cfg.attitude_limit
+            vlim = cfg.speed_limit if j < 3 else cfg.rate_limit
+            tracked = cfg.tracked[j]  # 0 for phi, theta on the rotor plant (their reference rows are 0)
+            e = lanes.x[j, b] - tab[r, k1, j]
+            de = lanes.x[6 + j, b] - tab[r, k1, 6 + j]
             if not (abs(e) <= lim) or not (abs(lanes.x[6 + j, b]) <= vlim):
                 scr.bad[b] = True
             e *= tracked
@@ -473,17 +471,13 @@ def _after_plant(data, reset, active, lo, hi):
             ec = _clip(e, lim)
             dc = _clip(de, 2.0 * vlim)
             if j < 3:
-                scr.e_pos[b] += ec * ec
+                e_pos += ec * ec
             else:
-                scr.e_att[b] += ec * ec
-            scr.e_vel[b] += dc * dc
-    w = cfg.reward
-    n_act = float(cfg.action_scale.shape[0])
-    for b in range(*lane_range(lo, hi)):
-        if _stepped(reset, active, b):
-            out.reward[b] = (w.alive - w.position * math.sqrt(scr.e_pos[b]) - w.attitude * math.sqrt(scr.e_att[b])
-                             - w.velocity * math.sqrt(scr.e_vel[b]) - w.effort * scr.effort[b] / n_act
-                             - w.smoothness * scr.smooth[b] / n_act)
+                e_att += ec * ec
+            e_vel += dc * dc
+        out.reward[b] = (w.alive - w.position * math.sqrt(e_pos) - w.attitude * math.sqrt(e_att)
+                         - w.velocity * math.sqrt(e_vel) - w.effort * scr.effort[b] / n_act
+                         - w.smoothness * scr.smooth[b] / n_act)
 
 
 @jit
@@ -776,8 +770,11 @@ def _rate_phase(data, reset, active, lo, hi):
 def env_block(data, reset, active, action, lo, hi):
     """Reset (``reset``) or step (``active``) the drones lo..hi of the batch (module docstring).
 
-    Every phase loops over the drones per row (state component, channel), the layout of the
+    Most phases loop over the drones per row (state component, channel), the layout of the
     lane arrays, so that consecutive drones touch consecutive memory and the loops vectorise.
+    Those that read each drone's rows of the reference table (the expert's reference rows, the
+    safe box and the reward's error terms, the observation) go drone by drone instead: a
+    drone's table row is contiguous, and its two indices are found once.
     The phases take ``data`` (:class:`EnvData`, one pointer) and read the records they use
     from it: handed the records themselves, a call copies every field of every record (about
     a thousand values) whatever the phase reads, which made up a third of a single drone's step.
