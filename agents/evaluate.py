@@ -388,6 +388,38 @@ def load_pretrained_rotor() -> list:
     return out
 
 
+def pretrained_rotor_study(script: str, description: str, default_episodes: int, run, data: Path, markdown,
+                           argv=None) -> None:
+    """The command line of the scripts that study the shipped rotor residuals
+    (scripts/rotor_residual_analysis.py, rotor_divergence_study.py, rotor_geometric_tuning.py).
+
+    Reads ``--episodes`` (at least 2; a smaller value is refused with exit status 2), runs
+    ``run(loaded, episodes)`` on :func:`load_pretrained_rotor`'s policies (torch on one thread),
+    records the command that ran it under ``"command"``, writes the result to ``data`` as JSON,
+    prints ``markdown()`` and rewrites the generated doc blocks.
+    """
+    import argparse
+    import shlex
+    import sys
+
+    import torch
+
+    from quad_env import docblocks
+
+    parser = argparse.ArgumentParser(prog=script, description=description)
+    parser.add_argument("--episodes", type=int, default=default_episodes)
+    args = parser.parse_args(argv)
+    if args.episodes < 2:
+        parser.error("--episodes must be at least 2")  # (exit status 2)
+    torch.set_num_threads(1)
+    result = run(load_pretrained_rotor(), args.episodes)
+    given = sys.argv[1:] if argv is None else list(argv)
+    result["command"] = " ".join([f"python scripts/{script}"] + [shlex.quote(a) for a in given])
+    data.write_text(json.dumps(result, indent=1) + "\n")
+    print(markdown())
+    print("rewrote:", ", ".join(docblocks.update_all()) or "nothing (up to date)")
+
+
 def load_pretrained(name: str = PRETRAINED_NAME):
     """(model, spec, description) of the shipped residual policy (the JSON has the spec's keys
     plus its evaluation and the command that trained it)."""

@@ -57,7 +57,8 @@ def test_study_counts_the_evaluation_episodes():
         study([(seed, model, spec)], spec.env_id, kwargs, episodes=2, seed=10)
 
 
-@pytest.mark.parametrize("script", ["rotor_divergence_study.py", "rotor_geometric_tuning.py"])
+@pytest.mark.parametrize("script", ["rotor_divergence_study.py", "rotor_geometric_tuning.py",
+                                    "rotor_residual_analysis.py"])
 def test_the_study_scripts_refuse_bad_input_with_status_2(script):
     import subprocess
     import sys
