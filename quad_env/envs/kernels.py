@@ -434,7 +434,8 @@ def _delay_and_apply(data, reset, active, lo, hi):
 @jit
 def _after_plant(data, reset, active, lo, hi):
     """Phase 2 of the stepped drones, after the plant: divergence (back to the last state),
-    the step count, the safe box and the reward's error terms; then the measurement."""
+    the step count, the safe box, the reward's error terms and the reward (the measurement
+    follows, :func:`_measure`)."""
     cfg, lanes, out, scr = data.config, data.lanes, data.outputs, data.scratch
     tab = cfg.ref_tables
     w = cfg.reward
@@ -491,13 +492,13 @@ def _observe(data, reset, active, lo, hi):
     reuse = cfg.residual and cfg.reuse_sliding
     first_rotor = obs.shape[1] - 4
     inv_hover = 1.0 / cfg.rotor_hover
+    tab = cfg.ref_tables  # (indexed per drone, not sliced: a row view would count references)
     # drone by drone: obs is (N, size), so each drone's row is written contiguously
     for b in range(*lane_range(lo, hi)):
         if not (reset[b] or active[b]):
             continue
         r = lanes.reference[b]
         k = lanes.step[b]
-        tab = cfg.ref_tables  # (indexed, not sliced: a row view would count references per drone)
         from_expert = reuse and scr.expert_ran[b]
         for j in range(6):
             e = lanes.meas[j, b] - tab[r, k, j]
