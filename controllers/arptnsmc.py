@@ -26,8 +26,8 @@ Open points decided here (docs/PAPER_NOTES.md)
 
 The kernel
 ----------
-:func:`arptnsmc_lanes` computes, per channel and per drone (lane), the whole law in one
-pass: p1's powers and rho are evaluated once per xi and shared by the designed-flow
+:func:`arptnsmc_channels` computes, per channel, the law in a few passes over the drones
+(lanes): p1's powers and rho are evaluated once per xi and shared by the designed-flow
 derivative (varrho = 0) and the law (the fuzzy varrho), see :mod:`controllers.activations`.
 
 References
@@ -44,7 +44,7 @@ import numba
 import numpy as np
 from numba.extending import overload
 
-from controllers.activations import ActivationParams, activation_params, p1_from_parts, p1_parts, p2_with_slope
+from controllers.activations import ActivationParams, activation_params, p1_from_parts, p1_parts, p2_with_slope, sign
 from controllers.compiled import CompiledController
 from controllers.fuzzy import FuzzyGainConfig, fuzzy_gain_scalar
 from controllers.implicit import (
@@ -219,13 +219,25 @@ def _chi2_rates(mode, s, v, p1s0, p1v0, prev_s, prev_v, has_prev, inv_dt):
     return difference
 
 
+# Rows of ControlScratch.stage that the passes of arptnsmc_channels hand on to each other
+_S, _V, _SLOPE = 0, 1, 2           # s (15), v (22), p2'(eps)
+_P1_S, _RHO_S = 3, 4               # p1's A of s, then p1(s) with the fuzzy gain; rho(s) s
+_P1_V, _RHO_V = 5, 6               # likewise for v
+_RATE_S, _RATE_V = 7, 8            # s' and v' for chi_2
+
+
 @numba.njit(cache=True, nogil=True, error_model="numpy")
 def arptnsmc_channels(cp, pn, X, ref, st, dt, U, S, singular, terms, lo, hi, j0, j1):
     """Control law (18) for drones lo..hi.
 
-    One pass over the drones per channel, which the compiler vectorises: s (15) and v (22),
-    p1's parts of both (shared by the designed-flow chi_2, varrho = 0, and the law), the
-    fuzzy gains, the command (18) and the state update.
+    Per channel, passes over the drones, each a loop that the compiler vectorises, handing
+    their results on in the rows of ``terms.stage``: s (15), v (22) and p2'; p1's parts of s
+    (its powers and rho, shared by the designed-flow chi_2 with varrho = 0 and the law), then
+    those of v; the rates of chi_2; the fuzzy gain of s and p1(s), then of v; the command
+    (18) and the state update. One pass holding all of it is longer than the processor's
+    window of instructions in flight and spills registers: its chains of exponentials and
+    divisions, one drone-vector after the other, leave most of the arithmetic units idle.
+    The passes compute the same operations in the same order (the same numbers).
 
     A channel kernel (:func:`controllers.kernels.register_channels`): channels j0 <= j < j1,
     all six for the controller itself, the position or the attitude ones in the cascades of
@@ -235,6 +247,7 @@ def arptnsmc_channels(cp, pn, X, ref, st, dt, U, S, singular, terms, lo, hi, j0,
     inv_dt = 1.0 / dt
     nominal_terms(pn, X, st.omega_bar, terms, singular, False, lo, hi)
     m = pn.mass
+    w = terms.stage
     for j in range(j0, j1):
         # G^-1 = diag(m, m, m / tilt, J_x, J_y, J_z)
         inverse_gain = m if j < 3 else (pn.inertia_x if j == 3 else (pn.inertia_y if j == 4 else pn.inertia_z))
@@ -243,22 +256,40 @@ def arptnsmc_channels(cp, pn, X, ref, st, dt, U, S, singular, terms, lo, hi, j0,
             de = X[6 + j, b] - ref[6 + j, b]
             p2e, slope = p2_with_slope(e, act)
             s = de + p2e                                   # (15)
-            v = s + st.integral[j, b]                      # (22)
-            a_s, r_s, sign_s = p1_parts(s, act)
-            a_v, r_v, sign_v = p1_parts(v, act)
-            ds, dv = chi2_rates(cp.chi2, s, v, p1_from_parts(a_s, r_s, sign_s, 0.0),
-                                p1_from_parts(a_v, r_v, sign_v, 0.0), st.prev_s[j, b], st.prev_v[j, b],
-                                st.has_prev[b], inv_dt)
-            gain_s = adaptive_gain(cp.gain, s, ds)
-            gain_v = adaptive_gain(cp.gain, v, dv)
-            p1s = p1_from_parts(a_s, r_s, sign_s, gain_s)
-            p1v = p1_from_parts(a_v, r_v, sign_v, gain_v)
+            w[_S, b] = s
+            w[_V, b] = s + st.integral[j, b]               # (22)
+            w[_SLOPE, b] = slope
+        for b in range(*lane_range(lo, hi)):
+            a_s, r_s, _ = p1_parts(w[_S, b], act)
+            w[_P1_S, b] = a_s
+            w[_RHO_S, b] = r_s
+        for b in range(*lane_range(lo, hi)):
+            a_v, r_v, _ = p1_parts(w[_V, b], act)
+            w[_P1_V, b] = a_v
+            w[_RHO_V, b] = r_v
+        for b in range(*lane_range(lo, hi)):
+            s = w[_S, b]
+            v = w[_V, b]
+            ds, dv = chi2_rates(cp.chi2, s, v, p1_from_parts(w[_P1_S, b], w[_RHO_S, b], sign(s), 0.0),
+                                p1_from_parts(w[_P1_V, b], w[_RHO_V, b], sign(v), 0.0), st.prev_s[j, b],
+                                st.prev_v[j, b], st.has_prev[b], inv_dt)
+            w[_RATE_S, b] = ds
+            w[_RATE_V, b] = dv
+        for b in range(*lane_range(lo, hi)):
+            s = w[_S, b]
+            w[_P1_S, b] = p1_from_parts(w[_P1_S, b], w[_RHO_S, b], sign(s), adaptive_gain(cp.gain, s, w[_RATE_S, b]))
+        for b in range(*lane_range(lo, hi)):
+            v = w[_V, b]
+            w[_P1_V, b] = p1_from_parts(w[_P1_V, b], w[_RHO_V, b], sign(v), adaptive_gain(cp.gain, v, w[_RATE_V, b]))
+        for b in range(*lane_range(lo, hi)):
+            de = X[6 + j, b] - ref[6 + j, b]
+            p1s = w[_P1_S, b]
             factor = inverse_gain / terms.tilt[b] if j == 2 else inverse_gain
-            U[j, b] = (-slope * de - p1s - terms.drift[j, b] + ref[12 + j, b] - p1v) * factor  # (18)
-            S[j, b] = s
+            U[j, b] = (-w[_SLOPE, b] * de - p1s - terms.drift[j, b] + ref[12 + j, b] - w[_P1_V, b]) * factor  # (18)
+            S[j, b] = w[_S, b]
             st.integral[j, b] += dt * p1s
-            st.prev_s[j, b] = s
-            st.prev_v[j, b] = v
+            st.prev_s[j, b] = w[_S, b]
+            st.prev_v[j, b] = w[_V, b]
     for b in range(*lane_range(lo, hi)):
         st.has_prev[b] = True
         st.omega_bar[b] = omega_bar_lane(pn, b, U[2, b], U[3, b], U[4, b], U[5, b])

@@ -140,7 +140,8 @@ class ControlScratch(NamedTuple):
     cos(phi) cos(theta) (N,), Q(Gamma_2) (6, N) and the diagonal of G(Gamma_1) (6, N), and
     for the implicit kernels (4, 6, N) for their stages and (6, N) for the iterates of the
     staged scalar solves (:func:`controllers.implicit.p1_resolve_lanes`) with (N,) int64 for
-    the indices of the lanes they gather."""
+    the indices of the lanes they gather, and (9, N) for what the passes of the explicit
+    ARPTNSMC hand on to each other (:func:`controllers.arptnsmc.arptnsmc_channels`)."""
 
     tilt: np.ndarray
     drift: np.ndarray
@@ -148,12 +149,13 @@ class ControlScratch(NamedTuple):
     work: np.ndarray
     solve: np.ndarray
     index: np.ndarray
+    stage: np.ndarray
 
 
 def model_terms(n: int) -> ControlScratch:
     """Allocate the :class:`ControlScratch` of ``n`` drones."""
     return ControlScratch(np.empty(n), np.empty((6, n)), np.empty((6, n)), np.empty((4, 6, n)),
-                          np.empty((8, n)), np.empty(n, dtype=np.int64))
+                          np.empty((8, n)), np.empty(n, dtype=np.int64), np.empty((9, n)))
 
 
 @jit

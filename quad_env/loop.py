@@ -176,14 +176,18 @@ def plant_step(pp, X, dsrc, n_sub, h, limit, buf, k, lo, hi):
         for b in range(*lane_range(lo, hi)):
             buf.last[j, b] = X[j, b]
     advance(pp, X, buf.command, buf.held, dsrc, n_sub, h, buf.work, lo, hi)
+    # whether each drone's new state is within the limit, row by row (loops over drones that
+    # vectorise), into a row of the integrator's scratch, free after the step
+    within = buf.work.stage[0]
+    for b in range(*lane_range(lo, hi)):
+        within[b] = 1.0
+    for j in range(n_state):
+        for b in range(*lane_range(lo, hi)):
+            within[b] = within[b] if abs(X[j, b]) <= limit else 0.0  # also catches NaN
     running = 0
     for b in range(*lane_range(lo, hi)):
         if not buf.stopped[b]:
-            bad = False
-            for j in range(n_state):
-                if not (abs(X[j, b]) <= limit):  # also catches NaN
-                    bad = True
-            if bad:
+            if within[b] == 0.0:
                 buf.stopped[b] = True
                 buf.code[b] = STATUS_DIVERGED
                 buf.done[b] = k + 1

@@ -42,7 +42,7 @@ import numpy as np
 
 from quad_env.lanes import lane, lane_range
 from quad_env.params import PAPER_PARAMS, PlantParams, QuadrotorParams
-from quad_env.plant import PlantSpec, SharedDisturbance, disturbance_value, register_plant, rk4_work
+from quad_env.plant import PlantSpec, SharedDisturbance, disturbance_stage, register_plant, rk4_work, stage_value
 from quad_env.plant import rk4_step as rk4_lanes
 from quad_env.vecmath import cos_product, cos_product_lanes
 
@@ -135,19 +135,20 @@ def paper_hold(p, U, held, lo, hi):
 def paper_derivative(p, X, U, held, dsrc, q, stage, out, lo, hi):
     """Right-hand side of (5), d/dt [Gamma_1; Gamma_2] = [Gamma_2; Q + G u + delta], lanes lo..hi."""
     cos_product_lanes(X[3], X[4], out[0], lo, hi)  # cos(phi) cos(theta) first, in out[0]
+    delta = disturbance_stage(dsrc, q, stage)
     for b in range(*lane_range(lo, hi)):
         dtheta = X[10, b]
         n = drift_numerators(p, b, X[6, b], X[7, b], X[8, b], X[9, b], dtheta, X[11, b], held[0, b])
         inv_m = 1.0 / lane(p.mass, b)
-        out[6, b] = (n[0] + U[0, b]) * inv_m + disturbance_value(dsrc, q, stage, 0, b)
-        out[7, b] = (n[1] + U[1, b]) * inv_m + disturbance_value(dsrc, q, stage, 1, b)
+        out[6, b] = (n[0] + U[0, b]) * inv_m + stage_value(delta, 0, b)
+        out[7, b] = (n[1] + U[1, b]) * inv_m + stage_value(delta, 1, b)
         out[8, b] = ((n[2] + out[0, b] * U[2, b]) * inv_m - lane(p.gravity, b)
-                     + disturbance_value(dsrc, q, stage, 2, b))
-        out[9, b] = (n[3] + U[3, b]) * (1.0 / lane(p.inertia_x, b)) + disturbance_value(dsrc, q, stage, 3, b)
+                     + stage_value(delta, 2, b))
+        out[9, b] = (n[3] + U[3, b]) * (1.0 / lane(p.inertia_x, b)) + stage_value(delta, 3, b)
         out[10, b] = (n[4] * (1.0 / lane(p.pitch_divisor, b))
                       + (-lane(p.friction_y, b) * dtheta + U[4, b]) * (1.0 / lane(p.inertia_y, b))
-                      + disturbance_value(dsrc, q, stage, 4, b))
-        out[11, b] = (n[5] + U[5, b]) * (1.0 / lane(p.inertia_z, b)) + disturbance_value(dsrc, q, stage, 5, b)
+                      + stage_value(delta, 4, b))
+        out[11, b] = (n[5] + U[5, b]) * (1.0 / lane(p.inertia_z, b)) + stage_value(delta, 5, b)
     for j in range(6):
         for b in range(*lane_range(lo, hi)):
             out[j, b] = X[6 + j, b]

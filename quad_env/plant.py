@@ -139,6 +139,47 @@ def _disturbance_value(src, q, stage, j, b):
     raise numba.core.errors.TypingError(f"not a disturbance source: {src}")
 
 
+def disturbance_stage(src, q, stage):
+    """The disturbance of RK4 stage ``stage`` of substep ``q``, for :func:`stage_value`: the six
+    values of a :class:`SharedDisturbance` (read once, before a lane loop), or the (6, N) lanes
+    of a :class:`LaneDisturbance`.
+
+    A lane loop that reads a shared table through :func:`disturbance_value` loads it again for
+    every drone: the compiler cannot tell that the loop's stores leave the table alone, and
+    the loads keep it from vectorising the loop (the paper plant's right-hand side ran one
+    drone at a time).
+    """
+    if isinstance(src, SharedDisturbance):
+        return tuple(src.table[src.step, q, stage, j] for j in range(6))
+    return src.values[q, stage]
+
+
+@overload(disturbance_stage, jit_options={"cache": True})
+def _disturbance_stage(src, q, stage):
+    cls = getattr(src, "instance_class", None)
+    if cls is SharedDisturbance:
+        def shared(src, q, stage):
+            row = src.table[src.step, q, stage]
+            return row[0], row[1], row[2], row[3], row[4], row[5]
+        return shared
+    if cls is LaneDisturbance:
+        return lambda src, q, stage: src.values[q, stage]
+    raise numba.core.errors.TypingError(f"not a disturbance source: {src}")
+
+
+def stage_value(delta, j, b):
+    """delta_j of drone b from a :func:`disturbance_stage` (the same value as
+    :func:`disturbance_value`)."""
+    return delta[j, b] if hasattr(delta, "shape") else delta[j]
+
+
+@overload(stage_value, jit_options={"cache": True})
+def _stage_value(delta, j, b):
+    if isinstance(delta, numba.types.Array):
+        return lambda delta, j, b: delta[j, b]
+    return lambda delta, j, b: delta[j]
+
+
 # --------------------------------------------------------------------------------------
 # Dispatch and the integrator
 # --------------------------------------------------------------------------------------

@@ -67,7 +67,7 @@ import numpy as np
 from quad_env.lanes import lane, lane_range
 from quad_env.model import HALF_SQRT2, STATE_NAMES, drift_numerators
 from quad_env.params import PAPER_PARAMS, PlantParams, QuadrotorParams
-from quad_env.plant import LaneDisturbance, PlantSpec, disturbance_value, register_plant
+from quad_env.plant import LaneDisturbance, PlantSpec, disturbance_stage, register_plant, stage_value
 
 jit = numba.njit(cache=True, nogil=True, error_model="numpy")
 
@@ -316,21 +316,22 @@ def rotor_derivative(p, X, U, held, dsrc, q, stage, out, lo, hi):
         out[0, b] = e[0]
         out[1, b] = e[1]
         out[2, b] = e[2]
+    delta = disturbance_stage(dsrc, q, stage)
     for b in range(*lane_range(lo, hi)):
         w1, w2, w3, w4 = X[12, b], X[13, b], X[14, b], X[15, b]
         thrust, tau_x, tau_y, tau_z, omega_bar = mixer_lane(p, b, w1, w2, w3, w4)
         dtheta = X[10, b]
         n = drift_numerators(body, b, X[6, b], X[7, b], X[8, b], X[9, b], dtheta, X[11, b], omega_bar)
         inv_m = 1.0 / lane(body.mass, b)
-        out[6, b] = (n[0] + out[0, b] * thrust) * inv_m + disturbance_value(dsrc, q, stage, 0, b)
-        out[7, b] = (n[1] + out[1, b] * thrust) * inv_m + disturbance_value(dsrc, q, stage, 1, b)
+        out[6, b] = (n[0] + out[0, b] * thrust) * inv_m + stage_value(delta, 0, b)
+        out[7, b] = (n[1] + out[1, b] * thrust) * inv_m + stage_value(delta, 1, b)
         out[8, b] = ((n[2] + out[2, b] * thrust) * inv_m - lane(body.gravity, b)
-                     + disturbance_value(dsrc, q, stage, 2, b))
-        out[9, b] = (n[3] + tau_x) * (1.0 / lane(body.inertia_x, b)) + disturbance_value(dsrc, q, stage, 3, b)
+                     + stage_value(delta, 2, b))
+        out[9, b] = (n[3] + tau_x) * (1.0 / lane(body.inertia_x, b)) + stage_value(delta, 3, b)
         out[10, b] = (n[4] * (1.0 / lane(body.pitch_divisor, b))
                       + (-lane(body.friction_y, b) * dtheta + tau_y) * (1.0 / lane(body.inertia_y, b))
-                      + disturbance_value(dsrc, q, stage, 4, b))
-        out[11, b] = (n[5] + tau_z) * (1.0 / lane(body.inertia_z, b)) + disturbance_value(dsrc, q, stage, 5, b)
+                      + stage_value(delta, 4, b))
+        out[11, b] = (n[5] + tau_z) * (1.0 / lane(body.inertia_z, b)) + stage_value(delta, 5, b)
         inv_tau = lane(p.inv_tau, b)
         out[12, b] = (held[0, b] - w1) * inv_tau
         out[13, b] = (held[1, b] - w2) * inv_tau
