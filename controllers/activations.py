@@ -30,7 +30,7 @@ import numba
 import numpy as np
 from numba.extending import overload
 
-from quad_env.vecmath import fast_asin, fast_exp, fast_log
+from quad_env.vecmath import fast_asin, fast_asin_below_half, fast_exp, fast_log
 
 # Plain compiled functions with numpy's error model (no zero-division checks), so that the
 # loops calling them vectorise; LLVM inlines them there.
@@ -169,6 +169,19 @@ def dynamic_gain(xi, mu):
     return fast_exp(mu * fast_asin(a / (1.0 + a)))
 
 
+#: |xi| below which the argument xi / (1 + |xi|) of rho's arcsine is certainly below 1/2
+#: (0.99 / 1.99 = 0.4975): :func:`p1_parts_small` holds there.
+SMALL_XI = 0.99
+
+
+@jit
+def dynamic_gain_small(xi, mu):
+    """rho(xi) of (11) for |xi| < :data:`SMALL_XI`: the same value as :func:`dynamic_gain`, its
+    arcsine evaluated by the one branch that argument takes."""
+    a = abs(xi)
+    return fast_exp(mu * fast_asin_below_half(a / (1.0 + a)))
+
+
 @jit
 def p2_with_slope(xi, act):
     """(p2(xi), p2'(xi)) of (12) together, sharing the powers of |xi|.
@@ -197,6 +210,15 @@ def p1_parts(xi, act):
     s = sign(xi)
     pa, pb = activation_pows(a, act)
     return 4.0 * act.lam / act.tp * (pa + pb) * s, dynamic_gain(xi, act.mu) * xi, s
+
+
+@jit
+def p1_parts_small(xi, act):
+    """:func:`p1_parts` for |xi| < :data:`SMALL_XI` (the same values, a cheaper rho there)."""
+    a = abs(xi)
+    s = sign(xi)
+    pa, pb = activation_pows(a, act)
+    return 4.0 * act.lam / act.tp * (pa + pb) * s, dynamic_gain_small(xi, act.mu) * xi, s
 
 
 @jit

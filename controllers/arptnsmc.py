@@ -44,7 +44,16 @@ import numba
 import numpy as np
 from numba.extending import overload
 
-from controllers.activations import ActivationParams, activation_params, p1_from_parts, p1_parts, p2_with_slope, sign
+from controllers.activations import (
+    SMALL_XI,
+    ActivationParams,
+    activation_params,
+    p1_from_parts,
+    p1_parts,
+    p1_parts_small,
+    p2_with_slope,
+    sign,
+)
 from controllers.compiled import CompiledController
 from controllers.fuzzy import FuzzyGainConfig, fuzzy_gain_scalar
 from controllers.implicit import (
@@ -227,6 +236,26 @@ _RATE_S, _RATE_V = 7, 8            # s' and v' for chi_2
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
+def _p1_parts_pass(w, row, row_a, row_rho, act, lo, hi):
+    """p1's parts (A, rho(xi) xi) of xi = w[row] into w[row_a], w[row_rho], drones lo..hi; where
+    every |xi| of the block is below SMALL_XI (near the surface: nearly always after the first
+    steps) by :func:`controllers.activations.p1_parts_small`, the same values at less cost."""
+    largest = 0.0
+    for b in range(*lane_range(lo, hi)):
+        largest = max(largest, abs(w[row, b]))
+    if largest < SMALL_XI:
+        for b in range(*lane_range(lo, hi)):
+            a, r, _ = p1_parts_small(w[row, b], act)
+            w[row_a, b] = a
+            w[row_rho, b] = r
+    else:
+        for b in range(*lane_range(lo, hi)):
+            a, r, _ = p1_parts(w[row, b], act)
+            w[row_a, b] = a
+            w[row_rho, b] = r
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def arptnsmc_channels(cp, pn, X, ref, st, dt, U, S, singular, terms, lo, hi, j0, j1):
     """Control law (18) for drones lo..hi.
 
@@ -259,14 +288,8 @@ def arptnsmc_channels(cp, pn, X, ref, st, dt, U, S, singular, terms, lo, hi, j0,
             w[_S, b] = s
             w[_V, b] = s + st.integral[j, b]               # (22)
             w[_SLOPE, b] = slope
-        for b in range(*lane_range(lo, hi)):
-            a_s, r_s, _ = p1_parts(w[_S, b], act)
-            w[_P1_S, b] = a_s
-            w[_RHO_S, b] = r_s
-        for b in range(*lane_range(lo, hi)):
-            a_v, r_v, _ = p1_parts(w[_V, b], act)
-            w[_P1_V, b] = a_v
-            w[_RHO_V, b] = r_v
+        _p1_parts_pass(w, _S, _P1_S, _RHO_S, act, lo, hi)
+        _p1_parts_pass(w, _V, _P1_V, _RHO_V, act, lo, hi)
         for b in range(*lane_range(lo, hi)):
             s = w[_S, b]
             v = w[_V, b]

@@ -184,6 +184,14 @@ def fast_asin(x):
 
 
 @kernel
+def fast_asin_below_half(x):
+    """:func:`fast_asin` for 0 <= x < 0.5 only: its first branch alone, the same value there,
+    without the square root and the division of the other branches (for a loop whose lanes
+    are known to lie below 0.5)."""
+    return x + x * _asin_ratio(x * x)
+
+
+@kernel
 def _cos_sin_kernels(y0, y1):
     """(cos, sin) of y0 + y1, |y0 + y1| <= pi/4 (FreeBSD k_cos.c, k_sin.c with a tail y1)."""
     z = y0 * y0
