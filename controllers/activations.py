@@ -193,6 +193,15 @@ def p2_with_slope(xi, act):
     if a > act.eps1:
         pa, pb = activation_pows(a, act)
         return k * (pa + pb) * sign(xi), k * (act.alpha * pa + act.beta * pb) / a
+    return p2_in_band(xi, act)
+
+
+@jit
+def p2_in_band(xi, act):
+    """(p2(xi), p2'(xi)) of (12) for |xi| <= epsilon_1: its C^1 polynomial (what
+    :func:`p2_with_slope` gives there)."""
+    a = abs(xi)
+    k = 2.0 * act.lam / act.tp
     return k * (act.iota1 * xi + act.iota2 * xi * a), k * (act.iota1 + 2.0 * act.iota2 * a)
 
 

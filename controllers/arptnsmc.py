@@ -51,6 +51,7 @@ from controllers.activations import (
     p1_from_parts,
     p1_parts,
     p1_parts_small,
+    p2_in_band,
     p2_with_slope,
     sign,
 )
@@ -236,6 +237,30 @@ _RATE_S, _RATE_V = 7, 8            # s' and v' for chi_2
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
+def _surface_pass(X, ref, integral, w, act, j, lo, hi):
+    """s (15), v (22) and p2'(eps) of channel j into the rows of w, drones lo..hi; where every
+    |eps| of the block lies in p2's band (tracking: most steps) by its polynomial alone
+    (:func:`controllers.activations.p2_in_band`), the same values without the powers."""
+    largest = 0.0
+    for b in range(*lane_range(lo, hi)):
+        largest = max(largest, abs(X[j, b] - ref[j, b]))
+    if largest <= act.eps1:
+        for b in range(*lane_range(lo, hi)):
+            p2e, slope = p2_in_band(X[j, b] - ref[j, b], act)
+            s = X[6 + j, b] - ref[6 + j, b] + p2e
+            w[_S, b] = s
+            w[_V, b] = s + integral[j, b]
+            w[_SLOPE, b] = slope
+    else:
+        for b in range(*lane_range(lo, hi)):
+            p2e, slope = p2_with_slope(X[j, b] - ref[j, b], act)
+            s = X[6 + j, b] - ref[6 + j, b] + p2e
+            w[_S, b] = s
+            w[_V, b] = s + integral[j, b]
+            w[_SLOPE, b] = slope
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def _p1_parts_pass(w, row, row_a, row_rho, act, lo, hi):
     """p1's parts (A, rho(xi) xi) of xi = w[row] into w[row_a], w[row_rho], drones lo..hi; where
     every |xi| of the block is below SMALL_XI (near the surface: nearly always after the first
@@ -280,14 +305,7 @@ def arptnsmc_channels(cp, pn, X, ref, st, dt, U, S, singular, terms, lo, hi, j0,
     for j in range(j0, j1):
         # G^-1 = diag(m, m, m / tilt, J_x, J_y, J_z)
         inverse_gain = m if j < 3 else (pn.inertia_x if j == 3 else (pn.inertia_y if j == 4 else pn.inertia_z))
-        for b in range(*lane_range(lo, hi)):
-            e = X[j, b] - ref[j, b]
-            de = X[6 + j, b] - ref[6 + j, b]
-            p2e, slope = p2_with_slope(e, act)
-            s = de + p2e                                   # (15)
-            w[_S, b] = s
-            w[_V, b] = s + st.integral[j, b]               # (22)
-            w[_SLOPE, b] = slope
+        _surface_pass(X, ref, st.integral, w, act, j, lo, hi)
         _p1_parts_pass(w, _S, _P1_S, _RHO_S, act, lo, hi)
         _p1_parts_pass(w, _V, _P1_V, _RHO_V, act, lo, hi)
         for b in range(*lane_range(lo, hi)):
