@@ -228,6 +228,19 @@ def fast_cos(x):
     return value
 
 
+#: |x| up to which fast_cos's reduction by pi/2 takes n = 0 (x 2/pi <= 0.4966 < 1/2) and leaves
+#: x itself, with a zero tail: :func:`fast_cos_small` holds there.
+SMALL_ANGLE = 0.78
+
+
+@kernel
+def fast_cos_small(x):
+    """:func:`fast_cos` for |x| <= :data:`SMALL_ANGLE`, the same value: there its reduction gives
+    n = 0, y0 = x and y1 = +0 exactly, and the quadrant's select takes the cosine kernel, so
+    this is that kernel alone (without the reduction, the sine kernel and the select)."""
+    return _cos_sin_kernels(x, 0.0)[0]
+
+
 @kernel
 def _in_cos_domain(a, b):
     """Both arguments within :data:`COS_LIMIT` (False for NaN)."""
@@ -247,7 +260,15 @@ def cos_product(a, b):
 def cos_product_lanes(a, b, out, lo, hi):
     """out[i] = cos(a[i]) cos(b[i]) for lo <= i < hi: one vectorised pass of :func:`fast_cos`,
     then libm for the (rare) lanes beyond :data:`COS_LIMIT` or not finite, so every lane gets
-    the value of :func:`cos_product`."""
+    the value of :func:`cos_product`. Where every angle of the range is within
+    :data:`SMALL_ANGLE`, by :func:`fast_cos_small` (the same values)."""
+    within = True
+    for i in range(lo, hi):
+        within = within & (abs(a[i]) <= SMALL_ANGLE) & (abs(b[i]) <= SMALL_ANGLE)  # (False for NaN)
+    if within:  # (a tilted drone's attitude: nearly always)
+        for i in range(lo, hi):
+            out[i] = fast_cos_small(a[i]) * fast_cos_small(b[i])
+        return
     for i in range(lo, hi):
         out[i] = fast_cos(a[i]) * fast_cos(b[i])
     for i in range(lo, hi):

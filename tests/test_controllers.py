@@ -196,3 +196,34 @@ def test_paper_defaults():
     assert (c.eta3, c.c1, c.c2, c.eps2, c.k1, c.k2, c.k3, c.k4) == (2.0, 3.0, 5.0, 0.01, 2.0, 2.0, 1.0, 1.0)
     f = FTRZNN()
     assert (f.eta4, f.k5, f.k6, f.k7, f.k8, f.beta) == (1.0, 1.0, 0.5, 1.0, 1.0, 0.2)
+
+
+@pytest.mark.parametrize("name", ["arptnsmc", "arptnsmc-const"])
+def test_block_fast_paths_give_the_numbers_of_the_general_path(name):
+    """The explicit ARPTNSMC takes cheaper paths for a whole block whose errors all lie in p2's
+    band (p2_in_band), whose s and v all lie below SMALL_XI (p1_parts_small) and whose angles
+    all lie within SMALL_ANGLE (fast_cos_small). Drones near the reference, flown one by one,
+    take them; batched with one far-off drone, the same drones take the general paths. Both
+    must give the same bits."""
+    from controllers.activations import SMALL_XI
+    from quad_env.vecmath import SMALL_ANGLE
+
+    rng = np.random.default_rng(21)
+    n = 6
+    near = [make_controller(name) for _ in range(n - 1)]
+    batch = make_controller(name)
+    batch.reset(n)
+    for c in near:
+        c.reset(1)
+    for _ in range(5):
+        x, ref = random_states(rng, n)
+        ref[:, 3:6] = rng.uniform(-0.3, 0.3, (n, 3))
+        x[1:, :12] = ref[1:, :12] + rng.uniform(-0.004, 0.004, (n - 1, 12))  # in the band: |eps| <= 0.01
+        x[0, :3] = ref[0, :3] + 2.0  # far off: outside the band, |s| > SMALL_XI
+        x[0, 3] = 1.1  # beyond SMALL_ANGLE
+        u = batch(x, ref, DT)
+        assert np.max(np.abs(batch.sliding_variable[1:])) < SMALL_XI < np.max(np.abs(batch.sliding_variable[0]))
+        assert np.max(np.abs(x[1:, 3:5])) < SMALL_ANGLE < abs(x[0, 3])
+        for i, c in enumerate(near, start=1):
+            assert np.array_equal(u[i], c(x[i:i + 1], ref[i], DT)[0])
+            assert np.array_equal(batch.sliding_variable[i], c.sliding_variable[0])

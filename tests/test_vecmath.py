@@ -87,3 +87,54 @@ def test_cos_product_lanes_equals_the_scalar_product_lane_by_lane():
 @given(st.floats(min_value=-1e6, max_value=1e6))
 def test_cos_property(x):
     assert ulps(apply("cos", np.array([x])), np.cos(np.array([x])))[0] <= 1.0
+
+
+def _bits(a):
+    return np.ascontiguousarray(a).view(np.int64)
+
+
+def test_fast_paths_give_the_bits_of_the_functions_they_stand_for():
+    """fast_cos_small = fast_cos on [-SMALL_ANGLE, SMALL_ANGLE] and fast_asin_below_half =
+    fast_asin on [0, 0.5), bit for bit (the kernels' block-wise fast paths rest on it)."""
+    import numba
+
+    from quad_env.vecmath import SMALL_ANGLE, fast_asin, fast_asin_below_half, fast_cos, fast_cos_small
+
+    @numba.njit
+    def both(x, y, c1, c2, a1, a2):
+        for i in range(x.size):
+            c1[i] = fast_cos(x[i])
+            c2[i] = fast_cos_small(x[i])
+            a1[i] = fast_asin(y[i])
+            a2[i] = fast_asin_below_half(y[i])
+
+    rng = np.random.default_rng(3)
+    x = np.concatenate([rng.uniform(-SMALL_ANGLE, SMALL_ANGLE, 400_000), rng.uniform(-1e-6, 1e-6, 10_000),
+                        SMALL_ANGLE - rng.uniform(0.0, 1e-9, 1000), [0.0, -0.0, 5e-324, SMALL_ANGLE, -SMALL_ANGLE]])
+    y = np.concatenate([rng.uniform(0.0, 0.5, x.size - 4), [0.0, 5e-324, np.nextafter(0.5, 0.0), 0.25]])
+    out = [np.empty_like(x) for _ in range(4)]
+    both(x, y, *out)
+    np.testing.assert_array_equal(_bits(out[0]), _bits(out[1]))
+    np.testing.assert_array_equal(_bits(out[2]), _bits(out[3]))
+
+
+def test_cos_product_lanes_small_angle_path_equals_the_scalar_product():
+    import numba
+
+    from quad_env.vecmath import SMALL_ANGLE, cos_product, cos_product_lanes
+
+    @numba.njit
+    def both(a, b, out, ref):
+        cos_product_lanes(a, b, out, 0, a.size)
+        for i in range(a.size):
+            ref[i] = cos_product(a[i], b[i])
+
+    rng = np.random.default_rng(4)
+    # the small-angle path; one lane beyond pi/4 (where the reduction takes n = 1): the general one
+    for top in (SMALL_ANGLE, 0.79, 0.85, 1.0, 1.5, 3.0):
+        a = rng.uniform(-SMALL_ANGLE, SMALL_ANGLE, 1001)
+        b = rng.uniform(-SMALL_ANGLE, SMALL_ANGLE, 1001)
+        a[500] = top
+        out, ref = np.empty_like(a), np.empty_like(a)
+        both(a, b, out, ref)
+        np.testing.assert_array_equal(_bits(out), _bits(ref))
