@@ -299,7 +299,7 @@ def operation_table() -> str:
         flops = blocks[block]["flops"]
         lines.append(f"| {part} | `{block}` | {flops:.0f} | {calls} | {calls * flops:,.0f} |")
     lines.append(f"| plant RK4 (5) | stage states and update | – | 1 | {r['rk4_update_flops']:,.0f} |")
-    lines.append(f"| **total** (a lower bound) | | | | **{r['flops_per_drone_step']:,.0f}** |")
+    lines.append(f"| **total** (the general paths; a lower bound) | | | | **{r['flops_per_drone_step']:,.0f}** |")
     lines += ["", "| part | flops per drone-step | share |", "| --- | --- | --- |"]
     for part, flops in r["parts"].items():
         lines.append(f"| {part} | {flops:,.0f} | {flops / r['flops_per_drone_step']:.0%} |")
@@ -315,7 +315,8 @@ def operation_table() -> str:
         share = row["closed_loop"] / limit
         lines.append(f"The closed loop at 4096 drones ran at {row['closed_loop'] / 1e6:.2f} M drone-steps/s "
                      f"({peer['date']}), {share:.0%} of that limit, "
-                     f"{row['closed_loop'] * r['flops_per_drone_step'] / 1e9:.0f} GFlop/s"
+                     f"{row['closed_loop'] * r['flops_per_drone_step'] / 1e9:.0f} GFlop/s counted on the general paths"
+                     " (a block near the surface takes cheaper ones, below)"
                      + (f"; crazyflow at {row['crazyflow'] / 1e6:.2f} M." if row.get("crazyflow") else "."))
     return "\n".join(lines) + "\n"
 
