@@ -195,6 +195,14 @@ def peer_table() -> str:
         share = f"{row['vector_env'] / row['closed_loop']:.2f}" if row.get("vector_env") else "–"
         lines.append(f"| {row['n']} | {cell(row['closed_loop'])} | {cell(row.get('vector_env'))} | {cell(peer)} "
                      f"| {ratio} | {share} |")
+    here = next((x.get("crazyflow") for x in r["rows"] if x["n"] == 4096), None)
+    with open(ROOT / BENCH_DATA, encoding="utf-8") as handle:
+        bench = json.load(handle)
+    there = next((x["drone_steps_per_s"] for x in bench.get("peer", {}).get("batch", []) if x["n"] == 4096), None)
+    if here and there:
+        lines += ["", f"crazyflow's rate at 4096 drones in this run: {cell(here)}; in the README's `quadtrack bench` "
+                  f"run ({bench['date']}): {cell(there)}. Its rate moves with the machine's load more than "
+                  "quadtrack's, so a ratio from a run where it ran slower overstates the lead."]
     return "\n".join(lines) + "\n"
 
 
