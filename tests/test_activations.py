@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import math
 
+import numba
 import numpy as np
 import pytest
 from conftest import np_lambda, np_p1, np_p2, np_p3, np_rho
@@ -12,9 +13,14 @@ from hypothesis import strategies as st
 from scipy import integrate
 
 from controllers.activations import (
+    SMALL_XI,
     activation_params,
     p1,
+    p1_parts,
+    p1_parts_small,
     p2,
+    p2_in_band,
+    p2_with_slope,
     p3,
     p3_coefficients,
     predefined_time_constant,
@@ -234,6 +240,11 @@ def test_alpha_two_resolved_when_compiled_gives_the_general_numbers(xi):
     np.testing.assert_array_equal(a, b)
 
 
+@numba.njit(cache=False)
+def _fast_and_general_parts(x, act):
+    return p1_parts(x, act), p1_parts_small(x, act), p2_with_slope(x, act), p2_in_band(x, act)
+
+
 @given(st.floats(min_value=-0.99, max_value=0.99, allow_nan=False, exclude_max=True, exclude_min=True))
 @example(0.0)
 @example(-0.0)
@@ -241,18 +252,10 @@ def test_alpha_two_resolved_when_compiled_gives_the_general_numbers(xi):
 def test_fast_paths_of_p1_and_p2_give_the_bits_of_the_general_ones(xi):
     """p1_parts_small = p1_parts for |xi| < SMALL_XI; p2_in_band = p2_with_slope for
     |xi| <= epsilon_1 (the ARPTNSMC kernel's block-wise fast paths rest on it)."""
-    import numba
-
-    from controllers.activations import SMALL_XI, p1_parts, p1_parts_small, p2_in_band, p2_with_slope
-
-    @numba.njit
-    def parts(x, act):
-        return p1_parts(x, act), p1_parts_small(x, act), p2_with_slope(x, act), p2_in_band(x, act)
-
     act = activation_params()
     assert abs(xi) < SMALL_XI
-    general, small, p2_general, p2_band = parts(xi, act)
+    general, small, p2_general, p2_band = _fast_and_general_parts(xi, act)
     assert np.array_equal(np.array(general).view(np.int64), np.array(small).view(np.int64))
     band = xi * act.eps1  # |xi| < 1, so |band| < epsilon_1
-    general, small, p2_general, p2_band = parts(band, act)
+    general, small, p2_general, p2_band = _fast_and_general_parts(band, act)
     assert np.array_equal(np.array(p2_general).view(np.int64), np.array(p2_band).view(np.int64))
