@@ -212,22 +212,26 @@ def p2_scalar(xi, act):
 
 
 @jit
+def _p1_power_term(xi, act):
+    """(A, sign(xi)) of p1 (10): A = 4 lambda / T_p (|xi|^alpha + |xi|^beta) sign(xi)."""
+    s = sign(xi)
+    pa, pb = activation_pows(abs(xi), act)
+    return 4.0 * act.lam / act.tp * (pa + pb) * s, s
+
+
+@jit
 def p1_parts(xi, act):
     """(A, R, sign) of p1 (10) at xi: A = 4 lambda / T_p (|xi|^alpha + |xi|^beta) sign(xi),
     R = rho(xi) xi (module docstring)."""
-    a = abs(xi)
-    s = sign(xi)
-    pa, pb = activation_pows(a, act)
-    return 4.0 * act.lam / act.tp * (pa + pb) * s, dynamic_gain(xi, act.mu) * xi, s
+    big_a, s = _p1_power_term(xi, act)
+    return big_a, dynamic_gain(xi, act.mu) * xi, s
 
 
 @jit
 def p1_parts_small(xi, act):
     """:func:`p1_parts` for |xi| < :data:`SMALL_XI` (the same values, a cheaper rho there)."""
-    a = abs(xi)
-    s = sign(xi)
-    pa, pb = activation_pows(a, act)
-    return 4.0 * act.lam / act.tp * (pa + pb) * s, dynamic_gain_small(xi, act.mu) * xi, s
+    big_a, s = _p1_power_term(xi, act)
+    return big_a, dynamic_gain_small(xi, act.mu) * xi, s
 
 
 @jit

@@ -13,7 +13,8 @@ compiled lane kernels (module :mod:`quad_env.lanes` explains lanes):
 ``derivative(p, X, U, held, dsrc, q, stage, out, lo, hi)``
     The right-hand side dX/dt of the state lanes ``X`` (state_size, N) into ``out``, with
     the disturbance of substep ``q`` at RK4 stage ``stage`` (0: start, 1: middle, 2: end)
-    read from ``dsrc`` through :func:`disturbance_value`.
+    read from ``dsrc``: :func:`disturbance_stage` once before the loop over drones, then
+    :func:`stage_value` per drone.
 
 ``p`` is the plant's parameter record; its class identifies the plant (:func:`register_plant`
 maps record classes to specs), so :func:`plant_hold` and :func:`plant_derivative` dispatch
@@ -122,32 +123,15 @@ class LaneDisturbance(NamedTuple):
     values: np.ndarray
 
 
-def disturbance_value(src, q, stage, j, b):
-    """delta_j of drone b at RK4 stage ``stage`` of substep ``q`` (compiled dispatch on ``src``)."""
-    if isinstance(src, SharedDisturbance):
-        return src.table[src.step, q, stage, j]
-    return src.values[q, stage, j, b]
-
-
-@overload(disturbance_value, jit_options={"cache": True})
-def _disturbance_value(src, q, stage, j, b):
-    cls = getattr(src, "instance_class", None)
-    if cls is SharedDisturbance:
-        return lambda src, q, stage, j, b: src.table[src.step, q, stage, j]
-    if cls is LaneDisturbance:
-        return lambda src, q, stage, j, b: src.values[q, stage, j, b]
-    raise numba.core.errors.TypingError(f"not a disturbance source: {src}")
-
-
 def disturbance_stage(src, q, stage):
-    """The disturbance of RK4 stage ``stage`` of substep ``q``, for :func:`stage_value`: the six
-    values of a :class:`SharedDisturbance` (read once, before a lane loop), or the (6, N) lanes
-    of a :class:`LaneDisturbance`.
+    """The disturbance of RK4 stage ``stage`` of substep ``q``, for :func:`stage_value` (compiled
+    dispatch on ``src``): the six values of a :class:`SharedDisturbance`, or the (6, N) lanes of a
+    :class:`LaneDisturbance`.
 
-    A lane loop that reads a shared table through :func:`disturbance_value` loads it again for
-    every drone: the compiler cannot tell that the loop's stores leave the table alone, and
-    the loads keep it from vectorising the loop (the paper plant's right-hand side ran one
-    drone at a time).
+    Called once before a lane loop: a loop that indexed a shared table per drone loaded it
+    again for every drone (the compiler cannot tell that the loop's stores leave the table
+    alone), and those loads kept it from vectorising (the paper plant's right-hand side ran
+    one drone at a time).
     """
     if isinstance(src, SharedDisturbance):
         return tuple(src.table[src.step, q, stage, j] for j in range(6))
@@ -168,8 +152,7 @@ def _disturbance_stage(src, q, stage):
 
 
 def stage_value(delta, j, b):
-    """delta_j of drone b from a :func:`disturbance_stage` (the same value as
-    :func:`disturbance_value`)."""
+    """delta_j of drone b from a :func:`disturbance_stage`."""
     return delta[j, b] if hasattr(delta, "shape") else delta[j]
 
 

@@ -265,7 +265,7 @@ def cos_product_lanes(a, b, out, lo, hi):
     within = True
     for i in range(lo, hi):
         within = within & (abs(a[i]) <= SMALL_ANGLE) & (abs(b[i]) <= SMALL_ANGLE)  # (False for NaN)
-    if within:  # (a tilted drone's attitude: nearly always)
+    if within:  # (roll and pitch of a drone in flight: nearly always)
         for i in range(lo, hi):
             out[i] = fast_cos_small(a[i]) * fast_cos_small(b[i])
         return

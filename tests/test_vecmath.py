@@ -1,10 +1,11 @@
 """The vectorisable exp/log/asin against numpy (libm), to within 1 ulp."""
 
+import numba
 import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from quad_env.vecmath import apply
+from quad_env.vecmath import apply, cos_product, cos_product_lanes
 
 
 def ulps(a, b):
@@ -63,23 +64,23 @@ def test_cos_within_one_ulp_up_to_its_limit_and_libm_beyond():
         assert np.all(np.isnan(apply("cos", np.array([np.inf, -np.inf, np.nan]))))
 
 
+@numba.njit
+def _cos_lanes_and_products(a, b, out, ref):
+    """cos_product_lanes over all of a, b into out, and cos_product lane by lane into ref."""
+    cos_product_lanes(a, b, out, 0, a.size)
+    for i in range(a.size):
+        ref[i] = cos_product(a[i], b[i])
+
+
 def test_cos_product_lanes_equals_the_scalar_product_lane_by_lane():
-    import numba
-
-    from quad_env.vecmath import COS_LIMIT, cos_product, cos_product_lanes
-
-    @numba.njit
-    def both(a, b, out, ref):
-        cos_product_lanes(a, b, out, 0, a.size)
-        for i in range(a.size):
-            ref[i] = cos_product(a[i], b[i])
+    from quad_env.vecmath import COS_LIMIT
 
     rng = np.random.default_rng(1)
     a = rng.uniform(-3.0, 3.0, 1001)
     b = rng.uniform(-3.0, 3.0, 1001)
     a[::50] = rng.uniform(-4 * COS_LIMIT, 4 * COS_LIMIT, a[::50].size)  # some lanes need libm
     out, ref = np.empty_like(a), np.empty_like(a)
-    both(a, b, out, ref)
+    _cos_lanes_and_products(a, b, out, ref)
     np.testing.assert_array_equal(out, ref)
 
 
@@ -119,15 +120,7 @@ def test_fast_paths_give_the_bits_of_the_functions_they_stand_for():
 
 
 def test_cos_product_lanes_small_angle_path_equals_the_scalar_product():
-    import numba
-
-    from quad_env.vecmath import SMALL_ANGLE, cos_product, cos_product_lanes
-
-    @numba.njit
-    def both(a, b, out, ref):
-        cos_product_lanes(a, b, out, 0, a.size)
-        for i in range(a.size):
-            ref[i] = cos_product(a[i], b[i])
+    from quad_env.vecmath import SMALL_ANGLE
 
     rng = np.random.default_rng(4)
     # the small-angle path; one lane beyond pi/4 (where the reduction takes n = 1): the general one
@@ -136,5 +129,5 @@ def test_cos_product_lanes_small_angle_path_equals_the_scalar_product():
         b = rng.uniform(-SMALL_ANGLE, SMALL_ANGLE, 1001)
         a[500] = top
         out, ref = np.empty_like(a), np.empty_like(a)
-        both(a, b, out, ref)
+        _cos_lanes_and_products(a, b, out, ref)
         np.testing.assert_array_equal(_bits(out), _bits(ref))
