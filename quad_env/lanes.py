@@ -57,13 +57,13 @@ def _zero_field(arr, lo, hi):
 def _zero_field_impl(arr, lo, hi):
     if isinstance(arr, types.Array) and arr.ndim == 1:
         def impl(arr, lo, hi):
-            for b in range(lo, hi):
+            for b in range(*lane_range(lo, hi)):
                 arr[b] = 0
         return impl
     if isinstance(arr, types.Array) and arr.ndim == 2:
         def impl(arr, lo, hi):
             for j in range(arr.shape[0]):
-                for b in range(lo, hi):
+                for b in range(*lane_range(lo, hi)):
                     arr[j, b] = 0
         return impl
     if isinstance(arr, types.BaseTuple):  # a nested record (a cascade's laws)
@@ -134,13 +134,13 @@ def _copy_field_range(dst, src, lo, hi):
 def _copy_field_range_impl(dst, src, lo, hi):
     if isinstance(dst, types.Array) and dst.ndim == 1:
         def impl(dst, src, lo, hi):
-            for b in range(lo, hi):
+            for b in range(*lane_range(lo, hi)):
                 dst[b] = src[b]
         return impl
     if isinstance(dst, types.Array) and dst.ndim == 2:
         def impl(dst, src, lo, hi):
             for j in range(dst.shape[0]):
-                for b in range(lo, hi):
+                for b in range(*lane_range(lo, hi)):
                     dst[j, b] = src[j, b]
         return impl
     if isinstance(dst, types.BaseTuple):

@@ -35,10 +35,12 @@ References
 
 from __future__ import annotations
 
+import enum
 import math
 
 import numba
 import numpy as np
+from numba.extending import overload
 
 from quad_env.lanes import lane, lane_range
 from quad_env.params import PAPER_PARAMS, PlantParams, QuadrotorParams
@@ -124,38 +126,145 @@ def input_gain_lane(p, b, tilt):
 # --------------------------------------------------------------------------------------
 # The plant: lane kernels of model (5)
 # --------------------------------------------------------------------------------------
+class HeldRow(enum.IntEnum):
+    """Rows of model (5)'s per-period values ``held`` (:func:`paper_hold`): Omega_bar, then, where
+    the parameters differ per drone (the environments' plant), the coefficients of the
+    right-hand side per drone: the differences of inertias, the reciprocals of m, J and
+    the pitch divisor, and the parameters read as they are."""
+
+    OMEGA_BAR = 0
+    DRAG_X = 1
+    DRAG_Y = 2
+    DRAG_Z = 3
+    INV_MASS = 4
+    GRAVITY = 5
+    INERTIA_YZ = 6  #: J_y - J_z
+    ROTOR_INERTIA = 7
+    FRICTION_X = 8
+    INV_INERTIA_X = 9
+    INERTIA_ZX = 10  #: J_z - J_x
+    INV_PITCH_DIVISOR = 11
+    FRICTION_Y = 12
+    INV_INERTIA_Y = 13
+    INERTIA_XY = 14  #: J_x - J_y
+    FRICTION_Z = 15
+    INV_INERTIA_Z = 16
+
+
+HELD_SIZE = len(HeldRow)
+"""Rows of model (5)'s ``held`` (:class:`HeldRow`)."""
+
+
+def _lane_coefficients(p, held, lo, hi):
+    """Per-drone parameters: the coefficients of :class:`HeldRow` into ``held``; shared
+    parameters: nothing (:func:`paper_derivative` reads them from ``p``)."""
+
+
+@overload(_lane_coefficients, jit_options={"cache": True})
+def _lane_coefficients_impl(p, held, lo, hi):
+    if not isinstance(p.types[p.fields.index("mass")], numba.types.Array):
+        return lambda p, held, lo, hi: None
+
+    def impl(p, held, lo, hi):
+        r = HeldRow
+        # four loops of at most four parameter arrays each: a loop over more needs more
+        # run-time overlap checks than LLVM generates, and stays scalar
+        for b in range(*lane_range(lo, hi)):
+            held[r.DRAG_X, b] = p.drag_x[b]
+            held[r.DRAG_Y, b] = p.drag_y[b]
+            held[r.DRAG_Z, b] = p.drag_z[b]
+            held[r.INV_MASS, b] = 1.0 / p.mass[b]
+        for b in range(*lane_range(lo, hi)):
+            held[r.GRAVITY, b] = p.gravity[b]
+            held[r.ROTOR_INERTIA, b] = p.rotor_inertia[b]
+            held[r.FRICTION_X, b] = p.friction_x[b]
+            held[r.FRICTION_Y, b] = p.friction_y[b]
+        for b in range(*lane_range(lo, hi)):
+            held[r.FRICTION_Z, b] = p.friction_z[b]
+            held[r.INV_PITCH_DIVISOR, b] = 1.0 / p.pitch_divisor[b]
+        for b in range(*lane_range(lo, hi)):
+            held[r.INERTIA_YZ, b] = p.inertia_y[b] - p.inertia_z[b]
+            held[r.INV_INERTIA_X, b] = 1.0 / p.inertia_x[b]
+            held[r.INERTIA_ZX, b] = p.inertia_z[b] - p.inertia_x[b]
+            held[r.INV_INERTIA_Y, b] = 1.0 / p.inertia_y[b]
+            held[r.INERTIA_XY, b] = p.inertia_x[b] - p.inertia_y[b]
+            held[r.INV_INERTIA_Z, b] = 1.0 / p.inertia_z[b]
+    return impl
+
+
 @jit
 def paper_hold(p, U, held, lo, hi):
-    """Per control period: Omega_bar of the held command U (6, N) into held[0]."""
+    """Per control period: Omega_bar of the held command U (6, N) into held[0] and, for
+    per-drone parameters, the coefficients of the right-hand side (:class:`HeldRow`)."""
     for b in range(*lane_range(lo, hi)):
         held[0, b] = omega_bar_lane(p, b, U[2, b], U[3, b], U[4, b], U[5, b])
+    _lane_coefficients(p, held, lo, hi)
+
+
+def _derivative_rows(p, X, U, held, delta, out, lo, hi):
+    """Rows 6..11 of the right-hand side of (5) (the accelerations), lanes lo..hi, with
+    cos(phi) cos(theta) in out[0]."""
+
+
+@overload(_derivative_rows, jit_options={"cache": True})
+def _derivative_rows_impl(p, X, U, held, delta, out, lo, hi):
+    if isinstance(p.types[p.fields.index("mass")], numba.types.Array):
+        # per-drone parameters: from the coefficient rows of held, the same numbers in the same
+        # operations as the shared form below. Read from 16 parameter arrays, the loop needed
+        # more run-time overlap checks than LLVM allows and ran one drone at a time; from held
+        # it vectorises.
+        def lanes_impl(p, X, U, held, delta, out, lo, hi):
+            r = HeldRow
+            for b in range(*lane_range(lo, hi)):
+                dphi = X[9, b]
+                dtheta = X[10, b]
+                dpsi = X[11, b]
+                omega_bar = held[r.OMEGA_BAR, b]
+                jr = held[r.ROTOR_INERTIA, b]
+                inv_m = held[r.INV_MASS, b]
+                n3 = held[r.INERTIA_YZ, b] * dtheta * dpsi - jr * omega_bar * dtheta - held[r.FRICTION_X, b] * dphi
+                n4 = held[r.INERTIA_ZX, b] * dphi * dpsi + jr * omega_bar * dphi
+                n5 = held[r.INERTIA_XY, b] * dphi * dtheta - held[r.FRICTION_Z, b] * dpsi
+                out[6, b] = (-held[r.DRAG_X, b] * X[6, b] + U[0, b]) * inv_m + stage_value(delta, 0, b)
+                out[7, b] = (-held[r.DRAG_Y, b] * X[7, b] + U[1, b]) * inv_m + stage_value(delta, 1, b)
+                out[8, b] = ((-held[r.DRAG_Z, b] * X[8, b] + out[0, b] * U[2, b]) * inv_m - held[r.GRAVITY, b]
+                             + stage_value(delta, 2, b))
+                out[9, b] = (n3 + U[3, b]) * held[r.INV_INERTIA_X, b] + stage_value(delta, 3, b)
+                out[10, b] = (n4 * held[r.INV_PITCH_DIVISOR, b]
+                              + (-held[r.FRICTION_Y, b] * dtheta + U[4, b]) * held[r.INV_INERTIA_Y, b]
+                              + stage_value(delta, 4, b))
+                out[11, b] = (n5 + U[5, b]) * held[r.INV_INERTIA_Z, b] + stage_value(delta, 5, b)
+        return lanes_impl
+
+    def shared_impl(p, X, U, held, delta, out, lo, hi):
+        for b in range(*lane_range(lo, hi)):
+            dtheta = X[10, b]
+            n = drift_numerators(p, b, X[6, b], X[7, b], X[8, b], X[9, b], dtheta, X[11, b], held[0, b])
+            inv_m = 1.0 / lane(p.mass, b)
+            out[6, b] = (n[0] + U[0, b]) * inv_m + stage_value(delta, 0, b)
+            out[7, b] = (n[1] + U[1, b]) * inv_m + stage_value(delta, 1, b)
+            out[8, b] = ((n[2] + out[0, b] * U[2, b]) * inv_m - lane(p.gravity, b)
+                         + stage_value(delta, 2, b))
+            out[9, b] = (n[3] + U[3, b]) * (1.0 / lane(p.inertia_x, b)) + stage_value(delta, 3, b)
+            out[10, b] = (n[4] * (1.0 / lane(p.pitch_divisor, b))
+                          + (-lane(p.friction_y, b) * dtheta + U[4, b]) * (1.0 / lane(p.inertia_y, b))
+                          + stage_value(delta, 4, b))
+            out[11, b] = (n[5] + U[5, b]) * (1.0 / lane(p.inertia_z, b)) + stage_value(delta, 5, b)
+    return shared_impl
 
 
 @jit
 def paper_derivative(p, X, U, held, dsrc, q, stage, out, lo, hi):
     """Right-hand side of (5), d/dt [Gamma_1; Gamma_2] = [Gamma_2; Q + G u + delta], lanes lo..hi."""
     cos_product_lanes(X[3], X[4], out[0], lo, hi)  # cos(phi) cos(theta) first, in out[0]
-    delta = disturbance_stage(dsrc, q, stage)
-    for b in range(*lane_range(lo, hi)):
-        dtheta = X[10, b]
-        n = drift_numerators(p, b, X[6, b], X[7, b], X[8, b], X[9, b], dtheta, X[11, b], held[0, b])
-        inv_m = 1.0 / lane(p.mass, b)
-        out[6, b] = (n[0] + U[0, b]) * inv_m + stage_value(delta, 0, b)
-        out[7, b] = (n[1] + U[1, b]) * inv_m + stage_value(delta, 1, b)
-        out[8, b] = ((n[2] + out[0, b] * U[2, b]) * inv_m - lane(p.gravity, b)
-                     + stage_value(delta, 2, b))
-        out[9, b] = (n[3] + U[3, b]) * (1.0 / lane(p.inertia_x, b)) + stage_value(delta, 3, b)
-        out[10, b] = (n[4] * (1.0 / lane(p.pitch_divisor, b))
-                      + (-lane(p.friction_y, b) * dtheta + U[4, b]) * (1.0 / lane(p.inertia_y, b))
-                      + stage_value(delta, 4, b))
-        out[11, b] = (n[5] + U[5, b]) * (1.0 / lane(p.inertia_z, b)) + stage_value(delta, 5, b)
+    _derivative_rows(p, X, U, held, disturbance_stage(dsrc, q, stage), out, lo, hi)
     for j in range(6):
         for b in range(*lane_range(lo, hi)):
             out[j, b] = X[6 + j, b]
 
 
 PAPER_PLANT = register_plant(PlantSpec(
-    name="paper", record_class=PlantParams, state_names=STATE_NAMES, input_names=INPUT_NAMES, held_size=1,
+    name="paper", record_class=PlantParams, state_names=STATE_NAMES, input_names=INPUT_NAMES, held_size=HELD_SIZE,
     hold=paper_hold, derivative=paper_derivative,
     description="model (5): the paper's fully actuated virtual-input form (six free inputs u1..u6)"))
 
@@ -262,7 +371,7 @@ def state_derivative(state, u, params: QuadrotorParams | None = None, disturbanc
     u = np.broadcast_to(_batch(u, 6, "u"), (n, 6))
     d = np.zeros((n, 6)) if disturbance is None else np.broadcast_to(np.asarray(disturbance, dtype=np.float64), (n, 6))
     p = _params(params)
-    held = np.empty((1, n))
+    held = np.empty((HELD_SIZE, n))
     U = _lanes(u)
     paper_hold(p, U, held, 0, n)
     out = np.empty((12, n))
@@ -293,12 +402,12 @@ def rk4_step(state, u, h: float, params: QuadrotorParams | None = None, disturba
         table = np.ascontiguousarray(np.stack(stages)[None, None])  # (1, 1, 3, 6)
         dsrc = SharedDisturbance(table, 0)
         X = _lanes(x)
-        _rk4_lanes(_params(params), X, _lanes(u), np.empty((1, n)), dsrc, float(h), rk4_work(12, n), n)
+        _rk4_lanes(_params(params), X, _lanes(u), np.empty((HELD_SIZE, n)), dsrc, float(h), rk4_work(12, n), n)
         return X.T.copy()
     from quad_env.plant import LaneDisturbance
 
     d = np.zeros((n, 6)) if disturbance is None else np.broadcast_to(np.asarray(disturbance, dtype=np.float64), (n, 6))
     dsrc = LaneDisturbance(np.ascontiguousarray(np.broadcast_to(d.T[None, None], (1, 3, 6, n))))
     X = _lanes(x)
-    _rk4_lanes(_params(params), X, _lanes(u), np.empty((1, n)), dsrc, float(h), rk4_work(12, n), n)
+    _rk4_lanes(_params(params), X, _lanes(u), np.empty((HELD_SIZE, n)), dsrc, float(h), rk4_work(12, n), n)
     return X.T.copy()

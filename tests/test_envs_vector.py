@@ -97,6 +97,30 @@ def test_vector_drone_equals_single_env_seeded_seed_plus_i():
     assert live.any()
 
 
+def test_partial_reset_leaves_the_other_drones_and_their_expert_as_they_were():
+    """reset(options={"reset_mask": ...}) mid-episode: the compiled call runs the expert on the
+    drones it leaves alone too, and must put back their expert's state (its integral, previous
+    s and v), or their next steps would differ from single envs that were never reset."""
+    n = 3
+    vec = QuadTrackingResidualVectorEnv(n, **KNOBS)
+    vec.reset(seed=7)
+    singles = [gym.make("QuadTrackingResidual-v0", **KNOBS) for _ in range(n)]
+    for i, env in enumerate(singles):
+        env.reset(seed=7 + i)
+    rng = np.random.default_rng(3)
+    for step in range(12):
+        if step == 5:
+            vec.reset(options={"reset_mask": np.array([False, True, False])})
+            singles[1].reset()
+        a = 0.3 * rng.uniform(-1, 1, (n, 6))
+        ov, rv, *_ , iv = vec.step(a)
+        for i in (0, 2):
+            o, r, *_ , info = singles[i].step(a[i])
+            np.testing.assert_array_equal(ov[i], o)
+            np.testing.assert_array_equal(iv["expert_control"][i], info["expert_control"])
+            assert rv[i] == r
+
+
 def test_same_step_autoreset_and_final_obs():
     n = 3
     vec = QuadTrackingVectorEnv(n, max_episode_steps=5, autoreset_mode="SameStep")

@@ -188,3 +188,47 @@ def test_params_refuse_nonsense():
     with pytest.raises(ValueError):
         QuadrotorParams(inertia_x=float("nan"))
     assert PAPER_PARAMS.inertia_x == 6.7e-5 and PAPER_PARAMS.inertia_y == 7.5e-3  # Table II as printed
+
+
+def _plant_lanes(params_list):
+    """A per-drone (lane) PlantParams record: one array over the drones per field."""
+    records = [p.record() for p in params_list]
+    return type(records[0])(*(np.array(column, dtype=np.float64) for column in zip(*records)))
+
+
+_STATE = st.lists(st.floats(-3.0, 3.0), min_size=12, max_size=12)
+_INPUT = st.lists(st.floats(-2.0, 2.0), min_size=6, max_size=6)
+_SCALE = st.floats(0.8, 1.2)
+
+
+@given(st.lists(st.tuples(_STATE, _INPUT, _SCALE, _SCALE, _SCALE), min_size=1, max_size=19), st.booleans())
+def test_per_drone_parameters_give_the_shared_form_bit_for_bit(drones, printed):
+    """The plant's right-hand side with per-drone parameters (the environments' form: its
+    coefficients from the rows of held, :class:`quad_env.model.HeldRow`) equals, drone by drone,
+    the form with parameters shared by all drones (the simulator's), to the last bit."""
+    from quad_env.plant import LaneDisturbance, rk4_work
+
+    base = dataclasses.replace(ODD, printed_pitch_row=printed)
+    n = len(drones)
+    X = np.ascontiguousarray(np.array([d[0] for d in drones]).T)
+    U = np.ascontiguousarray(np.array([d[1] for d in drones]).T)
+    plants = [base.scaled(mass=d[2], inertia=d[3], drag=d[4]) for d in drones]
+    delta = np.ascontiguousarray(np.linspace(-1.0, 1.0, 3 * 6 * n).reshape(1, 3, 6, n))
+    lanes = _plant_lanes(plants)
+    held = np.zeros((model.HELD_SIZE, n))
+    model.paper_hold(lanes, U, held, 0, n)
+    out = np.empty((12, n))
+    model.paper_derivative(lanes, X, U, held, LaneDisturbance(delta), 0, 1, out, 0, n)
+    X_rk4 = X.copy()
+    model.rk4_lanes(lanes, X_rk4, U, held, LaneDisturbance(delta), 0, 1e-3, rk4_work(12, n), 0, n)
+    for b, plant in enumerate(plants):
+        p = plant.record()
+        Xb, Ub = np.ascontiguousarray(X[:, b:b + 1]), np.ascontiguousarray(U[:, b:b + 1])
+        held_b = np.zeros((model.HELD_SIZE, 1))
+        model.paper_hold(p, Ub, held_b, 0, 1)
+        out_b = np.empty((12, 1))
+        dsrc = LaneDisturbance(np.ascontiguousarray(delta[..., b:b + 1]))
+        model.paper_derivative(p, Xb, Ub, held_b, dsrc, 0, 1, out_b, 0, 1)
+        np.testing.assert_array_equal(out[:, b], out_b[:, 0])
+        model.rk4_lanes(p, Xb, Ub, held_b, dsrc, 0, 1e-3, rk4_work(12, 1), 0, 1)
+        np.testing.assert_array_equal(X_rk4[:, b], Xb[:, 0])

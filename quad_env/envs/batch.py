@@ -19,6 +19,7 @@ from quad_env.envs import kernels
 from quad_env.envs.core import EnvParams, build_config, paper_initial_states
 from quad_env.envs.episode import Episode, draw_episode
 from quad_env.loop import block_size, lane_width
+from quad_env.model import PAPER_PLANT
 from quad_env.parallel import run_blocks, thread_count
 from quad_env.params import PlantParams
 from quad_env.plant import rk4_work
@@ -46,7 +47,7 @@ class DroneBatch:
                                 float(params.vehicle.w_max))
             n_state, n_held = ROTOR_PLANT.state_size, ROTOR_PLANT.held_size
         else:
-            plant, n_state, n_held = body, 12, 1
+            plant, n_state, n_held = body, 12, PAPER_PLANT.held_size
         self.n_state = n_state
         # the (rows, N) lane arrays are w >= N wide (lane_width: rows spread over the cache sets);
         # the kernels step lanes 0..N-1 only

@@ -51,12 +51,12 @@ from quad_env.envs.core import (
     OBS_SLIDING,
 )
 from quad_env.envs.noise import counter_uniform, inverse_normal_cdf
-from quad_env.lanes import borrowed, copy_lane, copy_lanes, lane_range, shifted, zero_lanes
+from quad_env.lanes import borrowed, copy_lane, lane_range, shifted, zero_lanes
 from quad_env.model import SINGULAR_TOLERANCE, input_gain_lane
 from quad_env.parallel import claim_block
 from quad_env.params import PlantParams
 from quad_env.plant import LaneDisturbance, RK4Work, advance
-from quad_env.vecmath import cos_product
+from quad_env.vecmath import cos_product_lanes
 
 jit = numba.njit(cache=True, nogil=True, error_model="numpy")
 # Small per-drone helpers: plain compiled functions, which LLVM inlines into the phases' loops.
@@ -66,6 +66,7 @@ per_drone = jit
 
 SMOOTH_CLIP = 10.0  # |change of commanded acceleration| / smoothness_scale counted up to this
 RESYNC_STEPS = 50  # steps between fresh evaluations of the rotated sines of a random disturbance
+SAVE_TILT = 1e-3  # the expert saves the state of drones with |tilt| below this (singular G: below 1e-6)
 
 
 class DroneLanes(NamedTuple):
@@ -178,13 +179,11 @@ def make_env_data(config, expert, nominal, lanes, expert_state, expert_saved, ou
 # --------------------------------------------------------------------------------------
 @per_drone
 def _clip(v, c):
-    if v != v:  # NaN never reaches an observation
-        return 0.0
-    if v > c:
-        return c
-    if v < -c:
-        return -c
-    return v
+    """v clipped to [-c, c]; 0 for NaN (NaN never reaches an observation). Selects, not
+    branches: the observation's 45 entries per drone took a branch each."""
+    r = v if v == v else 0.0
+    r = c if r > c else r
+    return -c if r < -c else r
 
 
 @per_drone
@@ -199,23 +198,26 @@ def _measure(data, select, lo, hi):
     :mod:`quad_env.envs.noise`), or meas = x; then tilt = cos(phi) cos(theta) of it. For the
     drones with ``select[b]``."""
     cfg, lanes = data.config, data.lanes
-    for j in range(12):
-        std = cfg.noise_std[j]
-        for b in range(*lane_range(lo, hi)):
-            if select[b]:
-                if cfg.noise_on:
+    if cfg.noise_on:
+        for j in range(12):
+            std = cfg.noise_std[j]
+            for b in range(*lane_range(lo, hi)):
+                if select[b]:
                     counter = np.uint64(lanes.step[b]) * np.uint64(12) + np.uint64(j)
                     lanes.meas[j, b] = lanes.x[j, b] + std * inverse_normal_cdf(
                         counter_uniform(lanes.noise_key[b], counter))
-                else:
-                    lanes.meas[j, b] = lanes.x[j, b]
-    for j in range(12, lanes.x.shape[0]):  # the rotor plant's speeds: measured without noise
+    first_exact = 12 if cfg.noise_on else 0  # the rotor plant's speeds: measured without noise
+    for j in range(first_exact, lanes.x.shape[0]):
         for b in range(*lane_range(lo, hi)):
             if select[b]:
                 lanes.meas[j, b] = lanes.x[j, b]
+    # tilt of every drone of the block in one vectorised pass (the values of cos_product), into
+    # a row of the integrator's scratch, free outside the plant step; kept for the selected
+    tilt = data.scratch.work.stage[0]
+    cos_product_lanes(lanes.meas[3], lanes.meas[4], tilt, lo, hi)
     for b in range(*lane_range(lo, hi)):
         if select[b]:
-            lanes.tilt[b] = cos_product(lanes.meas[3, b], lanes.meas[4, b])
+            lanes.tilt[b] = tilt[b]
 
 
 @jit
@@ -552,10 +554,14 @@ def _expert_lanes(data, reset, active, lo, hi):
     cp, pn, cfg, lanes, scr = data.expert, data.nominal, data.config, data.lanes, data.scratch
     est, est_saved = data.expert_state, data.expert_saved
     _fill_reference(data, lo, hi)
-    for b in range(lo, hi):
+    # the state of the drones whose result may go unused is saved (a copy of every drone's
+    # state, each step, cost a tenth of the phase); G is singular where |tilt| < SINGULAR_TOLERANCE
+    # (control_lanes computes the same tilt from the same measurement), far inside SAVE_TILT
+    for b in range(*lane_range(lo, hi)):
         if reset[b]:
             zero_lanes(est, b, b + 1)
-    copy_lanes(est_saved, est, lo, hi)
+        if not (reset[b] or active[b]) or scr.bad[b] or not (abs(lanes.tilt[b]) >= SAVE_TILT):
+            copy_lane(est_saved, est, b)
     control_lanes(cp, pn, lanes.meas, scr.reference, est, cfg.dt, scr.expert_u, scr.sliding, scr.singular,
                   scr.terms, lo, hi)
     for b in range(lo, hi):  # the (rare) drones whose result is not used
