@@ -167,29 +167,42 @@ def _lane_coefficients_impl(p, held, lo, hi):
 
     def impl(p, held, lo, hi):
         r = HeldRow
-        # four loops of at most four parameter arrays each: a loop over more needs more
-        # run-time overlap checks than LLVM generates, and stays scalar
-        for b in range(*lane_range(lo, hi)):
-            held[r.DRAG_X, b] = p.drag_x[b]
-            held[r.DRAG_Y, b] = p.drag_y[b]
-            held[r.DRAG_Z, b] = p.drag_z[b]
-            held[r.INV_MASS, b] = 1.0 / p.mass[b]
-        for b in range(*lane_range(lo, hi)):
-            held[r.GRAVITY, b] = p.gravity[b]
-            held[r.ROTOR_INERTIA, b] = p.rotor_inertia[b]
-            held[r.FRICTION_X, b] = p.friction_x[b]
-            held[r.FRICTION_Y, b] = p.friction_y[b]
-        for b in range(*lane_range(lo, hi)):
-            held[r.FRICTION_Z, b] = p.friction_z[b]
-            held[r.INV_PITCH_DIVISOR, b] = 1.0 / p.pitch_divisor[b]
-        for b in range(*lane_range(lo, hi)):
-            held[r.INERTIA_YZ, b] = p.inertia_y[b] - p.inertia_z[b]
-            held[r.INV_INERTIA_X, b] = 1.0 / p.inertia_x[b]
-            held[r.INERTIA_ZX, b] = p.inertia_z[b] - p.inertia_x[b]
-            held[r.INV_INERTIA_Y, b] = 1.0 / p.inertia_y[b]
-            held[r.INERTIA_XY, b] = p.inertia_x[b] - p.inertia_y[b]
-            held[r.INV_INERTIA_Z, b] = 1.0 / p.inertia_z[b]
+        _copy_row(held[r.DRAG_X], p.drag_x, lo, hi)
+        _copy_row(held[r.DRAG_Y], p.drag_y, lo, hi)
+        _copy_row(held[r.DRAG_Z], p.drag_z, lo, hi)
+        _reciprocal_row(held[r.INV_MASS], p.mass, lo, hi)
+        _copy_row(held[r.GRAVITY], p.gravity, lo, hi)
+        _difference_row(held[r.INERTIA_YZ], p.inertia_y, p.inertia_z, lo, hi)
+        _copy_row(held[r.ROTOR_INERTIA], p.rotor_inertia, lo, hi)
+        _copy_row(held[r.FRICTION_X], p.friction_x, lo, hi)
+        _reciprocal_row(held[r.INV_INERTIA_X], p.inertia_x, lo, hi)
+        _difference_row(held[r.INERTIA_ZX], p.inertia_z, p.inertia_x, lo, hi)
+        _reciprocal_row(held[r.INV_PITCH_DIVISOR], p.pitch_divisor, lo, hi)
+        _copy_row(held[r.FRICTION_Y], p.friction_y, lo, hi)
+        _reciprocal_row(held[r.INV_INERTIA_Y], p.inertia_y, lo, hi)
+        _difference_row(held[r.INERTIA_XY], p.inertia_x, p.inertia_y, lo, hi)
+        _copy_row(held[r.FRICTION_Z], p.friction_z, lo, hi)
+        _reciprocal_row(held[r.INV_INERTIA_Z], p.inertia_z, lo, hi)
     return impl
+
+
+# one loop per coefficient row: a loop over the whole record did not vectorise
+@jit
+def _copy_row(out, a, lo, hi):
+    for b in range(*lane_range(lo, hi)):
+        out[b] = a[b]
+
+
+@jit
+def _reciprocal_row(out, a, lo, hi):
+    for b in range(*lane_range(lo, hi)):
+        out[b] = 1.0 / a[b]
+
+
+@jit
+def _difference_row(out, a, c, lo, hi):
+    for b in range(*lane_range(lo, hi)):
+        out[b] = a[b] - c[b]
 
 
 @jit

@@ -94,8 +94,8 @@ class DroneBatch:
         """Scratch lanes for a block of ``width`` drones (:func:`kernels.env_blocks`)."""
         w, n_state, n_held, sub = int(width), self.n_state, self._n_held, self.params.substeps
         return kernels.EnvScratch(
-            command=np.zeros((6, w)), held=np.zeros((n_held, w)), work=rk4_work(n_state, w),
-            last=np.zeros((n_state, w)),
+            command=np.zeros((6, w)), action_lanes=np.zeros((6, w)), held=np.zeros((n_held, w)),
+            work=rk4_work(n_state, w), last=np.zeros((n_state, w)),
             disturbance=np.zeros((sub, 3, 6, w)), reference=np.zeros((REF_ROWS, w)), expert_u=np.zeros((6, w)),
             sliding=np.zeros((6, w)), singular=np.zeros(w, dtype=np.bool_), terms=model_terms(w),
             bad=np.zeros(w, dtype=np.bool_), stepped=np.zeros(w, dtype=np.bool_),

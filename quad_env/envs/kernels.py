@@ -112,6 +112,7 @@ class EnvScratch(NamedTuple):
     """Scratch lanes of a call."""
 
     command: np.ndarray     #: (6, N) the command held over the period
+    action_lanes: np.ndarray  #: (6, N) the action in lanes, then the residual (_commands)
     held: np.ndarray        #: (1, N) the plant's per-period values
     work: RK4Work
     last: np.ndarray        #: (12, N) the state before the plant step
@@ -220,6 +221,19 @@ def _measure(data, select, lo, hi):
             lanes.tilt[b] = tilt[b]
 
 
+@per_drone
+def _common_step(step, select, lo, hi):
+    """The step k that every selected drone of lo..hi is at, or -1 (none selected, or they differ)."""
+    k = -1
+    for b in range(lo, hi):
+        if select[b]:
+            if k < 0:
+                k = step[b]
+            elif step[b] != k:
+                return -1
+    return k
+
+
 @jit
 def _disturbances(data, select, lo, hi):
     """delta at t_k + q h + {0, h/2, h} (k each drone's step) into scr.disturbance: the shared
@@ -236,6 +250,16 @@ def _disturbances(data, select, lo, hi):
     d = scr.disturbance
     n_sub = d.shape[0]
     if not cfg.random_disturbance:
+        k = _common_step(lanes.step, select, lo, hi)
+        if k >= 0:  # every selected drone at the same step (episodes started together): one row for all
+            for q in range(n_sub):
+                for st in range(3):
+                    for j in range(6):
+                        value = cfg.dist_table[k, q, st, j]
+                        for b in range(*lane_range(lo, hi)):
+                            if select[b]:
+                                d[q, st, j, b] = value
+            return
         for q in range(n_sub):
             for st in range(3):
                 for j in range(6):
@@ -325,14 +349,25 @@ def _filtered(cfg, lanes, j, b, a):
 @jit
 def _commands(data, action, reset, active, lo, hi):
     """Phase 1 of the stepped drones: commanded acceleration (expert + residual, or the agent's),
-    u through the nominal G^-1 at the measured attitude, and the action-delay buffer."""
+    u through the nominal G^-1 at the measured attitude, and the action-delay buffer.
+
+    Channel by channel over the drones, so that the loops vectorise (the divisions by G most
+    of all): the action (N, 6) is first copied into lanes, and the residual goes back into the
+    drone-major ``out.residual`` at the end. Every drone's values are computed; the stepped
+    drones' are stored. (The reward terms and bookkeeping of :func:`_count_action`, written out.)
+    """
     cfg, pn, lanes, out, scr = data.config, data.nominal, data.lanes, data.outputs, data.scratch
     for b in range(*lane_range(lo, hi)):
         if _stepped(reset, active, b):
             scr.bad[b] = lanes.status[b] != 0 or abs(lanes.tilt[b]) < SINGULAR_TOLERANCE
             scr.effort[b] = 0.0
             scr.smooth[b] = 0.0
+    act = scr.action_lanes
+    for b in range(*lane_range(lo, hi)):
+        for j in range(6):
+            act[j, b] = action[b, j]
     m = pn.mass
+    beta = cfg.residual_filter
     for j in range(6):
         # G of the nominal model: 1/m, 1/m, tilt/m, 1/J_x, 1/J_y, 1/J_z (1 where G is singular)
         gain = 1.0 / m if j < 3 else 1.0 / (pn.inertia_x if j == 3 else (pn.inertia_y if j == 4 else pn.inertia_z))
@@ -340,11 +375,11 @@ def _commands(data, action, reset, active, lo, hi):
         offset = cfg.action_offset[j]
         smoothness = cfg.smoothness_scale[j]
         for b in range(*lane_range(lo, hi)):
-            if not _stepped(reset, active, b):
-                continue
             t_meas = lanes.tilt[b]
             gj = 1.0 if abs(t_meas) < SINGULAR_TOLERANCE else (t_meas / m if j == 2 else gain)
-            a = _filtered(cfg, lanes, j, b, min(max(action[b, j], -1.0), 1.0))
+            clipped = min(max(act[j, b], -1.0), 1.0)
+            # the residual_filter (_filtered): beta a_prev + (1 - beta) a, a itself for beta = 0
+            a = clipped if beta == 0.0 else beta * lanes.action_prev[j, b] + (1.0 - beta) * clipped
             res = scale * a
             if cfg.residual:
                 u = lanes.expert_u[j, b] + res / gj
@@ -352,9 +387,18 @@ def _commands(data, action, reset, active, lo, hi):
             else:
                 acmd = offset + res
                 u = acmd / gj
-            out.residual[b, j] = res
-            _count_action(lanes, scr, j, b, a, acmd, smoothness)
-            scr.command[j, b] = u
+            if _stepped(reset, active, b):
+                act[j, b] = res  # (the residual, for out.residual below)
+                dsm = _clip((acmd - lanes.acc_prev[j, b]) / smoothness, SMOOTH_CLIP)
+                scr.smooth[b] += dsm * dsm if lanes.step[b] > 0 else 0.0  # (+0.0: the same sum)
+                scr.effort[b] += a * a
+                lanes.acc_prev[j, b] = acmd
+                lanes.action_prev[j, b] = a
+                scr.command[j, b] = u
+    for b in range(*lane_range(lo, hi)):
+        if _stepped(reset, active, b):
+            for j in range(6):
+                out.residual[b, j] = act[j, b]
 
 
 @jit
@@ -442,15 +486,19 @@ def _after_plant(data, reset, active, lo, hi):
     tab = cfg.ref_tables
     w = cfg.reward
     n_act = float(cfg.action_scale.shape[0])
-    # drone by drone, in one pass: each drone's table row is read contiguously, its indices found once
+    # whether each drone's new state is within the divergence limit, row by row (loops over
+    # drones that vectorise), into a row of the integrator's scratch, free after the plant step
+    within = scr.work.stage[0]
+    for b in range(*lane_range(lo, hi)):
+        within[b] = 1.0
+    for j in range(lanes.x.shape[0]):
+        for b in range(*lane_range(lo, hi)):
+            within[b] = within[b] if abs(lanes.x[j, b]) <= cfg.divergence_limit else 0.0  # also catches NaN
+    # then drone by drone, in one pass: each drone's table row is read contiguously, its indices found once
     for b in range(*lane_range(lo, hi)):
         if not _stepped(reset, active, b):
             continue
-        diverged = False
-        for j in range(lanes.x.shape[0]):
-            if not (abs(lanes.x[j, b]) <= cfg.divergence_limit):  # also catches NaN
-                diverged = True
-        if diverged:
+        if within[b] == 0.0:
             scr.bad[b] = True
             for j in range(lanes.x.shape[0]):
                 lanes.x[j, b] = scr.last[j, b]
@@ -583,6 +631,16 @@ def _expert_lanes(data, reset, active, lo, hi):
                 lanes.expert_acc[j, b] = u * input_gain_lane(pn, b, lanes.tilt[b])[j]
 
 
+@per_drone
+def _same_sample(lanes, lo, hi):
+    """Every drone of lo..hi is at the same step of the same reference."""
+    k, r = lanes.step[lo], lanes.reference[lo]
+    for b in range(lo, hi):
+        if lanes.step[b] != k or lanes.reference[b] != r:
+            return False
+    return True
+
+
 @jit
 def _fill_reference(data, lo, hi, ahead=0):
     """scr.reference of every drone: its reference at step k + ``ahead`` (k its current step;
@@ -593,6 +651,20 @@ def _fill_reference(data, lo, hi, ahead=0):
     ref = scr.reference
     # drone by drone: each drone's two table rows are read contiguously and its indices
     # computed once (row by row, the gather recomputed them for each of the 30 rows)
+    if lo < hi and _same_sample(lanes, lo, hi):  # (episodes started together on one reference)
+        k = lanes.step[lo]
+        k_now = min(k + ahead if k >= ahead else k, last)
+        k_next = min(k_now + 1, last)
+        r = lanes.reference[lo]
+        for j in range(18):
+            value = cfg.ref_tables[r, k_now, j]
+            for b in range(*lane_range(lo, hi)):
+                ref[j, b] = value
+        for j in range(12):
+            value = cfg.ref_tables[r, k_next, j]
+            for b in range(*lane_range(lo, hi)):
+                ref[REF_NEXT + j, b] = value
+        return
     for b in range(*lane_range(lo, hi)):
         k = lanes.step[b]
         k_now = min(k + ahead if k >= ahead else k, last)
