@@ -251,18 +251,27 @@ ENV_PHASES = {
 
 def env_phase_table(phases: dict, rows: list) -> str:
     """The env kernel's cost by phase on one hot block against the closed loop's per drone-step
-    (``phases`` of :data:`ENV_COST_DATA`; the closed loop from its 1-thread row of the smallest N)."""
+    (``phases`` of :data:`ENV_COST_DATA`; the closed loop from its 1-thread row of the phases' N,
+    else of the smallest N)."""
     ns = phases["ns_per_drone_step"]
     one = [row for row in rows if row["threads"] == 1]
+    one = [row for row in one if row["n"] == phases["n"]] or one  # the same N as the phases, where measured
     closed = 1e9 / min(one, key=lambda row: row["n"])["closed_loop"] if one else None
-    lines = [f"The environment kernel by phase: each phase called alone on one block of {phases['block']} drones "
-             f"(a vector env of {phases['n']} after 20 steps, one thread), which stays in the cache; ns per "
-             "drone-step:", "", "| phase | ns per drone-step |", "| --- | --- |"]
+    if phases.get("method") == "cycle counter within steps":
+        head = (f"The environment kernel by phase, within real steps: a vector env of {phases['n']} drones "
+                f"(blocks of {phases['block']}), zero residual, {phases['steps']} steps from a reset on one "
+                "thread, the time-stamp counter read between the phases of env_block; ns per drone-step:")
+    else:
+        head = (f"The environment kernel by phase: each phase called alone on one block of {phases['block']} "
+                f"drones (a vector env of {phases['n']} after 20 steps, one thread), which stays in the cache; "
+                "ns per drone-step:")
+    lines = [head, "", "| phase | ns per drone-step |", "| --- | --- |"]
     for name, what in ENV_PHASES.items():
         if name in ns:
             lines.append(f"| {what} | {ns[name]:.1f} |")
     parts = sum(v for k, v in ns.items() if k in ENV_PHASES and k not in ("block", "reference_rows"))
-    lines.append(f"| **the whole block** (env_block; the phases sum to {parts:.0f}) | **{ns['block']:.1f}** |")
+    what = "the whole step** (wall time" if phases.get("method") else "the whole block** (env_block"
+    lines.append(f"| **{what}; the phases sum to {parts:.0f}) | **{ns['block']:.1f}** |")
     if closed is not None:
         lines.append(f"| the closed loop, for comparison (1 thread, {min(one, key=lambda r: r['n'])['n']} drones, "
                      f"its blocks in the cache over the horizon) | {closed:.1f} |")

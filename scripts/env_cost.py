@@ -13,10 +13,10 @@ machine's noise hits all three alike, the drone-steps per second of
   vectorization_mode="vector_entry_point")``, zero residual, 50 steps from a reset),
 
 each the median of ``--repeats`` runs; then the cost of each phase of the environment kernel
-(:func:`quad_env.envs.kernels.env_block`) on one block of drones that stays in the cache, each
-phase called alone in a compiled loop (:func:`phase_costs`), beside the closed loop's cost per
-drone-step at (1 thread, 128 drones). It writes the JSON that docs/PERFORMANCE.md's "env-cost"
-block is rendered from (``python scripts/update_docs.py``). The closed loop runs a
+(:func:`quad_env.envs.kernels.env_block`) within real steps of 4096 drones on one thread, by the
+processor's time-stamp counter read between the phases (:func:`phase_profile`), beside the
+closed loop's cost per drone-step at (1 thread, 4096 drones). It writes the JSON that
+docs/PERFORMANCE.md's "env-cost" block is rendered from (``python scripts/update_docs.py``). The closed loop runs a
 block of drones over the whole horizon, so the block's state stays in the cache; a step-wise
 environment has to bring every drone's state through the cache at every step, and its
 threads meet once per step.
@@ -81,88 +81,103 @@ def measure(threads: int, n: int, repeats: int) -> dict:
     return row
 
 
-def _phase_loops():
-    """Compiled loops that run one phase R times on drones lo..hi, one per phase of
-    :data:`quad_env.benchmark.ENV_PHASES` and one for the whole block (the step count put back
-    where a phase advances it, so the reference table is read in range)."""
+def _profiled_blocks():
+    """A compiled copy of :func:`quad_env.envs.kernels.env_blocks` (one thread) whose block runs
+    the phases of :func:`quad_env.envs.kernels.env_block` in its order, the processor's
+    time-stamp counter read between them and the counts summed per phase into ``acc``."""
+    import llvmlite.ir as ir
+    from numba import types
+    from numba.extending import intrinsic
+
     from quad_env.envs import kernels as K
+    from quad_env.lanes import lane_range, shifted
+    from quad_env.model import SINGULAR_TOLERANCE
+    from quad_env.parallel import claim_block
     from quad_env.plant import LaneDisturbance, advance
 
-    jit = numba.njit
+    @intrinsic
+    def cycle_counter(typingctx):
+        def codegen(context, builder, signature, args):
+            fn = builder.module.declare_intrinsic("llvm.readcyclecounter", fnty=ir.FunctionType(ir.IntType(64), []))
+            return builder.call(fn, [])
+        return types.uint64(), codegen
 
-    @jit
-    def put_back_steps(data, k0, lo, hi):
-        for i in range(lo, hi):
-            data.lanes.step[i] = k0[i]
+    @numba.njit
+    def block(data, reset, active, action, lo, hi, acc):
+        cfg, lanes, out, scr = data.config, data.lanes, data.outputs, data.scratch
+        t0 = cycle_counter()
+        any_reset = False
+        for b in range(*lane_range(lo, hi)):
+            scr.bad[b] = False
+            scr.expert_ran[b] = False
+            if reset[b]:
+                any_reset = True
+                K._reset_lane(cfg, lanes, out, b)
+        if any_reset:
+            K._measure(data, reset, lo, hi)
+        K.command_phase(data, action, reset, active, lo, hi)
+        t1 = cycle_counter()
+        K._delay_and_apply(data, reset, active, lo, hi)
+        K.rate_phase(data, reset, active, lo, hi)
+        for b in range(*lane_range(lo, hi)):
+            scr.stepped[b] = K._stepped(reset, active, b)
+            if not scr.stepped[b]:
+                for j in range(6):
+                    scr.command[j, b] = 0.0
+        t2 = cycle_counter()
+        K._disturbances(data, scr.stepped, lo, hi)
+        t3 = cycle_counter()
+        for j in range(lanes.x.shape[0]):
+            for b in range(*lane_range(lo, hi)):
+                scr.last[j, b] = lanes.x[j, b]
+        advance(lanes.plant, lanes.x, scr.command, scr.held, LaneDisturbance(scr.disturbance), cfg.n_sub, cfg.h,
+                scr.work, lo, hi)
+        for j in range(lanes.x.shape[0]):
+            for b in range(*lane_range(lo, hi)):
+                if not scr.stepped[b]:
+                    lanes.x[j, b] = scr.last[j, b]
+        t4 = cycle_counter()
+        K._after_plant(data, reset, active, lo, hi)
+        t5 = cycle_counter()
+        K._measure(data, scr.stepped, lo, hi)
+        if not cfg.residual:
+            for b in range(*lane_range(lo, hi)):
+                if scr.stepped[b] and not scr.bad[b] and abs(lanes.tilt[b]) < SINGULAR_TOLERANCE:
+                    scr.bad[b] = True
+        t6 = cycle_counter()
+        K.expert_phase(data, reset, active, lo, hi)
+        t7 = cycle_counter()
+        K._observe(data, reset, active, lo, hi)
+        t8 = cycle_counter()
+        for i, (a, b) in enumerate(((t0, t1), (t1, t2), (t2, t3), (t3, t4), (t4, t5), (t5, t6), (t6, t7), (t7, t8))):
+            acc[i] += b - a
 
-    @jit
-    def block(data, reset, active, action, lo, hi, repeats):
-        k0 = data.lanes.step.copy()
-        for _ in range(repeats):
-            K.env_block(data, reset, active, action, lo, hi)
-            put_back_steps(data, k0, lo, hi)
+    @numba.njit
+    def blocks(blocks_, n_block, reset, active, action, data, acc):
+        n = reset.shape[0]
+        scratch, saved = data.scratch, data.expert_saved
+        ib = claim_block(blocks_)
+        while ib >= 0:
+            lo = ib * n_block
+            data.scratch = shifted(scratch, lo)
+            data.expert_saved = shifted(saved, lo)
+            block(data, reset, active, action, lo, min(n, lo + n_block), acc)
+            ib = claim_block(blocks_)
+        data.scratch = scratch
+        data.expert_saved = saved
 
-    @jit
-    def commands(data, reset, active, action, lo, hi, repeats):
-        for _ in range(repeats):
-            K.command_phase(data, action, reset, active, lo, hi)
-
-    @jit
-    def delay(data, reset, active, action, lo, hi, repeats):
-        for _ in range(repeats):
-            K._delay_and_apply(data, reset, active, lo, hi)
-
-    @jit
-    def disturbance(data, reset, active, action, lo, hi, repeats):
-        for _ in range(repeats):
-            K._disturbances(data, data.scratch.stepped, lo, hi)
-
-    @jit
-    def plant(data, reset, active, action, lo, hi, repeats):
-        cfg, lanes, scr = data.config, data.lanes, data.scratch
-        x0 = lanes.x.copy()
-        for _ in range(repeats):
-            advance(lanes.plant, lanes.x, scr.command, scr.held, LaneDisturbance(scr.disturbance), cfg.n_sub,
-                    cfg.h, scr.work, lo, hi)
-            for j in range(x0.shape[0]):
-                for i in range(lo, hi):
-                    lanes.x[j, i] = x0[j, i]
-
-    @jit
-    def after_plant(data, reset, active, action, lo, hi, repeats):
-        k0 = data.lanes.step.copy()
-        for _ in range(repeats):
-            K._after_plant(data, reset, active, lo, hi)
-            put_back_steps(data, k0, lo, hi)
-
-    @jit
-    def measure(data, reset, active, action, lo, hi, repeats):
-        for _ in range(repeats):
-            K._measure(data, data.scratch.stepped, lo, hi)
-
-    @jit
-    def expert(data, reset, active, action, lo, hi, repeats):
-        for _ in range(repeats):
-            K.expert_phase(data, reset, active, lo, hi)
-
-    @jit
-    def reference_rows(data, reset, active, action, lo, hi, repeats):
-        for _ in range(repeats):
-            K._fill_reference(data, lo, hi)
-
-    @jit
-    def observe(data, reset, active, action, lo, hi, repeats):
-        for _ in range(repeats):
-            K._observe(data, reset, active, lo, hi)
-
-    loops = dict(commands=commands, delay=delay, disturbance=disturbance, plant=plant, after_plant=after_plant,
-                 measure=measure, expert=expert, reference_rows=reference_rows, observe=observe)
-    return block, loops
+    return blocks
 
 
-def phase_costs(repeats: int, n: int = 128, calls: int = 2000) -> dict:
-    """ns per drone-step of the whole env_block and of each phase (:data:`quad_env.benchmark.ENV_PHASES`) on the first
-    block of a vector env of ``n`` drones after 20 steps, one thread, median of ``repeats``."""
+#: The phases of the profile, in the order of a step (:data:`quad_env.benchmark.ENV_PHASES` names them).
+PROFILE_PHASES = ("commands", "delay", "disturbance", "plant", "after_plant", "measure", "expert", "observe")
+
+
+def phase_profile(repeats: int, n: int = 4096, steps: int = 200) -> dict:
+    """ns per drone-step of each phase of the environment kernel within real steps: a vector env of
+    ``n`` drones, zero residual, ``steps`` steps from a reset on one thread, run through
+    :func:`_profiled_blocks`; the run with the least wall time of ``repeats``. The time-stamp
+    counter's cycles are turned into ns by the run's total count over its wall time."""
     import gymnasium as gym
 
     import quad_env  # noqa: F401
@@ -171,27 +186,32 @@ def phase_costs(repeats: int, n: int = 128, calls: int = 2000) -> dict:
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         envs = gym.make_vec("QuadTrackingResidual-v0", num_envs=n, vectorization_mode="vector_entry_point")
-    envs.reset(seed=0)
-    zero = np.zeros((n, 6), dtype=np.float32)
-    for _ in range(20):
-        envs.step(zero)
     batch = envs.unwrapped.batch
     data = batch.thread_data(1)[0]
-    hi = min(n, batch.block)
     reset, active, action = np.zeros(n, dtype=np.bool_), np.ones(n, dtype=np.bool_), np.zeros((n, 6))
-    block, loops = _phase_loops()
-    timed = {"block": block, **loops}
-    for loop in timed.values():
-        loop(data, reset, active, action, 0, hi, 2)  # compile
-    samples = {name: [] for name in timed}
-    for _ in range(repeats):
-        for name, loop in timed.items():
-            start = time.perf_counter()
-            loop(data, reset, active, action, 0, hi, calls)
-            samples[name].append((time.perf_counter() - start) / calls / hi * 1e9)
+    acc = np.zeros(len(PROFILE_PHASES), dtype=np.uint64)
+    counter = np.array([0, batch.n_blocks], dtype=np.int64)
+    blocks = _profiled_blocks()
+    envs.reset(seed=0)
+    blocks(counter, batch.block, reset, active, action, data, acc)  # compile
+    best = None
+    for r in range(repeats):
+        envs.reset(seed=r)
+        acc[:] = 0
+        start = time.perf_counter()
+        for _ in range(steps):
+            counter[0] = 0
+            blocks(counter, batch.block, reset, active, action, data, acc)
+        wall = time.perf_counter() - start
+        if best is None or wall < best[0]:
+            best = (wall, acc.astype(np.float64))
     envs.close()
-    return {"n": n, "block": int(hi), "calls": calls, "ns_per_drone_step": {k: statistics.median(v)
-                                                                            for k, v in samples.items()}}
+    wall, cycles = best
+    ns_per_cycle = wall * 1e9 / cycles.sum()
+    per = {name: float(c * ns_per_cycle / (steps * n)) for name, c in zip(PROFILE_PHASES, cycles)}
+    per["block"] = wall * 1e9 / (steps * n)
+    return {"n": n, "block": int(batch.block), "steps": steps, "method": "cycle counter within steps",
+            "ns_per_drone_step": per}
 
 
 def main(argv=None) -> int:
@@ -206,7 +226,7 @@ def main(argv=None) -> int:
 
     available = numba.config.NUMBA_NUM_THREADS
     rows = [measure(threads, n, args.repeats) for threads, n in CONFIGS if threads <= available]
-    phases = phase_costs(args.repeats)
+    phases = phase_profile(args.repeats)
     out = {**machine_facts(), "repeats": args.repeats, "closed_loop_steps": CLOSED_STEPS,
            "env_steps": ENV_STEPS, "rows": rows, "phases": phases}
     Path(args.out).write_text(json.dumps(out, indent=2) + "\n", encoding="utf-8")

@@ -105,6 +105,14 @@ def test_the_env_phase_table_lists_every_phase_and_the_closed_loop():
     parts = sum(v for k, v in ns.items() if k not in ("block", "reference_rows"))  # a part of the expert's
     assert f"the phases sum to {parts:.0f}) | **500.0** |" in text
     assert "(1 thread, 128 drones, its blocks in the cache over the horizon) | 250.0 |" in text  # 1e9 / 4e6
+    # the closed loop of the phases' N where it was measured
+    text = env_phase_table({"n": 4096, "block": 128, "ns_per_drone_step": ns}, rows)
+    assert "(1 thread, 4096 drones, its blocks in the cache over the horizon) | 500.0 |" in text  # 1e9 / 2e6
+    # the profile within real steps (scripts/env_cost.py's phase_profile) says so
+    text = env_phase_table({"n": 4096, "block": 128, "steps": 200, "method": "cycle counter within steps",
+                            "ns_per_drone_step": ns}, rows)
+    assert "within real steps: a vector env of 4096 drones (blocks of 128), zero residual, 200 steps" in text
+    assert f"| **the whole step** (wall time; the phases sum to {parts:.0f}) | **500.0** |" in text
 
 
 def test_env_cost_script_rejects_bad_repeats():
