@@ -284,11 +284,16 @@ VECTOR_ENV_TARGET = 0.7
 
 def env_cost_verdict(rows: list) -> str:
     """One line on the env kernel alone against :data:`VECTOR_ENV_TARGET` (rows of
-    :data:`ENV_COST_DATA`)."""
+    :data:`ENV_COST_DATA`), judged in the benchmark's configuration: the row of the most threads
+    among the largest N (``quadtrack bench`` times the vector env at 4096 drones on every thread)."""
     shares = [row["env_kernel"] / row["closed_loop"] for row in rows]
-    best = max(shares)
-    where = "below" if best < VECTOR_ENV_TARGET else "at or above"
-    return (f"The environment kernel alone reaches {min(shares):.2f}-{best:.2f} of the closed loop's rate: "
+    bench = max(range(len(rows)), key=lambda i: (rows[i].get("n", 0), rows[i].get("threads", 0)))
+    judged = shares[bench]
+    where = "below" if judged < VECTOR_ENV_TARGET else "at or above"
+    config = (f" ({rows[bench]['threads']} threads, {rows[bench]['n']} drones)"
+              if "threads" in rows[bench] and "n" in rows[bench] else "")
+    return (f"The environment kernel alone reaches {min(shares):.2f}-{max(shares):.2f} of the closed loop's rate, "
+            f"{judged:.2f} in the benchmark's configuration{config}: "
             f"{where} the {VECTOR_ENV_TARGET} that the whole vector env is to reach.")
 
 

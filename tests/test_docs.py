@@ -82,14 +82,19 @@ def test_the_environment_keyword_table_lists_every_keyword():
     assert documented == set(KWARG_DOCS) | {"render_mode", "autoreset_mode"}
 
 
-@pytest.mark.parametrize("kernel_shares, word", [((0.63, 0.68), "below"), ((0.65, 0.72), "at or above")])
+@pytest.mark.parametrize("kernel_shares, word", [((0.63, 0.68), "below"), ((0.65, 0.72), "at or above"),
+                                                 ((0.74, 0.61), "below")])
 def test_the_env_cost_verdict_follows_the_numbers(kernel_shares, word):
+    """Judged on the benchmark's configuration (the last row here: 2 threads, 4096 drones), not
+    on the best row."""
     from quad_env.benchmark import env_cost_verdict
 
-    rows = [{"closed_loop": 1e6, "env_kernel": share * 1e6} for share in kernel_shares]
+    configs = [(1, 128), (2, 4096)]
+    rows = [{"threads": t, "n": n, "closed_loop": 1e6, "env_kernel": share * 1e6}
+            for (t, n), share in zip(configs, kernel_shares)]
     text = env_cost_verdict(rows)
     assert f"{min(kernel_shares):.2f}-{max(kernel_shares):.2f}" in text
-    assert f": {word} the 0.7" in text
+    assert f"{kernel_shares[-1]:.2f} in the benchmark's configuration (2 threads, 4096 drones): {word} the 0.7" in text
 
 
 def test_the_env_phase_table_lists_every_phase_and_the_closed_loop():
