@@ -113,7 +113,7 @@ class EnvScratch(NamedTuple):
 
     command: np.ndarray     #: (6, N) the command held over the period
     action_lanes: np.ndarray  #: (6, N) the action in lanes, then the residual (_commands)
-    held: np.ndarray        #: (1, N) the plant's per-period values
+    held: np.ndarray        #: (held_size, N) the plant's per-period values (model (5): quad_env.model.HeldRow)
     work: RK4Work
     last: np.ndarray        #: (12, N) the state before the plant step
     disturbance: np.ndarray  #: (substeps, 3, 6, N) delta at the RK4 stage times
