@@ -74,14 +74,24 @@ def drift_numerators(p, b, vx, vy, vz, dphi, dtheta, dpsi, omega_bar):
     are both built from them. ``p`` is a :class:`~quad_env.params.PlantParams` of scalars or
     of arrays over drones (read through :func:`quad_env.lanes.lane`).
     """
-    jr = lane(p.rotor_inertia, b)
-    return (-lane(p.drag_x, b) * vx,
-            -lane(p.drag_y, b) * vy,
-            -lane(p.drag_z, b) * vz,
-            (lane(p.inertia_y, b) - lane(p.inertia_z, b)) * dtheta * dpsi - jr * omega_bar * dtheta
-            - lane(p.friction_x, b) * dphi,
-            (lane(p.inertia_z, b) - lane(p.inertia_x, b)) * dphi * dpsi + jr * omega_bar * dphi,
-            (lane(p.inertia_x, b) - lane(p.inertia_y, b)) * dphi * dtheta - lane(p.friction_z, b) * dpsi)
+    return numerators(lane(p.drag_x, b), lane(p.drag_y, b), lane(p.drag_z, b),
+                      lane(p.inertia_y, b) - lane(p.inertia_z, b), lane(p.inertia_z, b) - lane(p.inertia_x, b),
+                      lane(p.inertia_x, b) - lane(p.inertia_y, b), lane(p.rotor_inertia, b), lane(p.friction_x, b),
+                      lane(p.friction_z, b), vx, vy, vz, dphi, dtheta, dpsi, omega_bar)
+
+
+@jit
+def numerators(drag_x, drag_y, drag_z, inertia_yz, inertia_zx, inertia_xy, rotor_inertia, friction_x, friction_z,
+               vx, vy, vz, dphi, dtheta, dpsi, omega_bar):
+    """The six terms of :func:`drift_numerators` from the coefficients themselves (inertia_yz =
+    J_y - J_z, inertia_zx = J_z - J_x, inertia_xy = J_x - J_y): the one place their formulas are
+    written, for parameters read from a record or from the rows of :class:`HeldRow`."""
+    return (-drag_x * vx,
+            -drag_y * vy,
+            -drag_z * vz,
+            inertia_yz * dtheta * dpsi - rotor_inertia * omega_bar * dtheta - friction_x * dphi,
+            inertia_zx * dphi * dpsi + rotor_inertia * omega_bar * dphi,
+            inertia_xy * dphi * dtheta - friction_z * dpsi)
 
 
 @jit
@@ -229,24 +239,21 @@ def _derivative_rows_impl(p, X, U, held, delta, out, lo, hi):
         def lanes_impl(p, X, U, held, delta, out, lo, hi):
             r = HeldRow
             for b in range(*lane_range(lo, hi)):
-                dphi = X[9, b]
                 dtheta = X[10, b]
-                dpsi = X[11, b]
-                omega_bar = held[r.OMEGA_BAR, b]
-                jr = held[r.ROTOR_INERTIA, b]
+                n = numerators(held[r.DRAG_X, b], held[r.DRAG_Y, b], held[r.DRAG_Z, b], held[r.INERTIA_YZ, b],
+                               held[r.INERTIA_ZX, b], held[r.INERTIA_XY, b], held[r.ROTOR_INERTIA, b],
+                               held[r.FRICTION_X, b], held[r.FRICTION_Z, b], X[6, b], X[7, b], X[8, b], X[9, b],
+                               dtheta, X[11, b], held[r.OMEGA_BAR, b])
                 inv_m = held[r.INV_MASS, b]
-                n3 = held[r.INERTIA_YZ, b] * dtheta * dpsi - jr * omega_bar * dtheta - held[r.FRICTION_X, b] * dphi
-                n4 = held[r.INERTIA_ZX, b] * dphi * dpsi + jr * omega_bar * dphi
-                n5 = held[r.INERTIA_XY, b] * dphi * dtheta - held[r.FRICTION_Z, b] * dpsi
-                out[6, b] = (-held[r.DRAG_X, b] * X[6, b] + U[0, b]) * inv_m + stage_value(delta, 0, b)
-                out[7, b] = (-held[r.DRAG_Y, b] * X[7, b] + U[1, b]) * inv_m + stage_value(delta, 1, b)
-                out[8, b] = ((-held[r.DRAG_Z, b] * X[8, b] + out[0, b] * U[2, b]) * inv_m - held[r.GRAVITY, b]
+                out[6, b] = (n[0] + U[0, b]) * inv_m + stage_value(delta, 0, b)
+                out[7, b] = (n[1] + U[1, b]) * inv_m + stage_value(delta, 1, b)
+                out[8, b] = ((n[2] + out[0, b] * U[2, b]) * inv_m - held[r.GRAVITY, b]
                              + stage_value(delta, 2, b))
-                out[9, b] = (n3 + U[3, b]) * held[r.INV_INERTIA_X, b] + stage_value(delta, 3, b)
-                out[10, b] = (n4 * held[r.INV_PITCH_DIVISOR, b]
+                out[9, b] = (n[3] + U[3, b]) * held[r.INV_INERTIA_X, b] + stage_value(delta, 3, b)
+                out[10, b] = (n[4] * held[r.INV_PITCH_DIVISOR, b]
                               + (-held[r.FRICTION_Y, b] * dtheta + U[4, b]) * held[r.INV_INERTIA_Y, b]
                               + stage_value(delta, 4, b))
-                out[11, b] = (n5 + U[5, b]) * held[r.INV_INERTIA_Z, b] + stage_value(delta, 5, b)
+                out[11, b] = (n[5] + U[5, b]) * held[r.INV_INERTIA_Z, b] + stage_value(delta, 5, b)
         return lanes_impl
 
     def shared_impl(p, X, U, held, delta, out, lo, hi):
