@@ -115,6 +115,8 @@ def _profiled_blocks():
                 K._reset_lane(cfg, lanes, out, b)
         if any_reset:
             K._measure(data, reset, lo, hi)
+        if cfg.residual:
+            K._expert_control(lanes, out, reset, False, lo, hi)
         K.command_phase(data, action, reset, active, lo, hi)
         t1 = cycle_counter()
         K._delay_and_apply(data, reset, active, lo, hi)
@@ -146,6 +148,8 @@ def _profiled_blocks():
                     scr.bad[b] = True
         t6 = cycle_counter()
         K.expert_phase(data, reset, active, lo, hi)
+        if cfg.residual and any_reset:
+            K._expert_control(lanes, out, reset, True, lo, hi)
         t7 = cycle_counter()
         K._observe(data, reset, active, lo, hi)
         t8 = cycle_counter()

@@ -67,7 +67,7 @@ class DroneBatch:
             terminated=np.zeros(n, dtype=np.bool_), truncated=np.zeros(n, dtype=np.bool_),
             diverged=np.zeros(n, dtype=np.bool_), error=np.zeros((n, 6)),
             error_norm=np.zeros(n), control=np.zeros((n, 6)),
-            residual=np.zeros((n, 6)))
+            residual=np.zeros((n, 6)), expert_control=np.zeros((n, params.control_size)))
         expert = params.expert
         if expert is not None:
             self.expert_record = expert.kernel_record()
@@ -96,7 +96,9 @@ class DroneBatch:
         return kernels.EnvScratch(
             command=np.zeros((6, w)), action_lanes=np.zeros((6, w)), held=np.zeros((n_held, w)),
             work=rk4_work(n_state, w), last=np.zeros((n_state, w)),
-            disturbance=np.zeros((sub, 3, 6, w)), reference=np.zeros((REF_ROWS, w)), expert_u=np.zeros((6, w)),
+            disturbance=np.zeros((sub, 3, 6, w)), reference=np.zeros((REF_ROWS, w)), now=np.zeros((18, w)),
+            step_rows=np.zeros((kernels.STEP_ROWS, w)), obs_rows=np.zeros((self.params.obs_size, w), dtype=np.float32),
+            expert_u=np.zeros((6, w)),
             sliding=np.zeros((6, w)), singular=np.zeros(w, dtype=np.bool_), terms=model_terms(w),
             bad=np.zeros(w, dtype=np.bool_), stepped=np.zeros(w, dtype=np.bool_),
             expert_ran=np.zeros(w, dtype=np.bool_), effort=np.zeros(w), smooth=np.zeros(w),
@@ -228,6 +230,12 @@ class DroneBatch:
     def uexp(self) -> np.ndarray:
         """(N, 6) the expert's u at the current instant, (N, 4) rotor-speed commands on the rotor plant (a view)."""
         return self.lanes.expert_u[:self.control_size, :self.n].T
+
+    @property
+    def expert_control(self) -> np.ndarray:
+        """(N, 6) residual env: the expert's u that the last call's steps started from (for the
+        drones it reset, their first instant's: :attr:`uexp`), (N, 4) on the rotor plant (a view)."""
+        return self.outputs.expert_control
 
     @property
     def err(self) -> np.ndarray:

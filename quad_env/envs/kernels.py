@@ -67,6 +67,10 @@ per_drone = jit
 SMOOTH_CLIP = 10.0  # |change of commanded acceleration| / smoothness_scale counted up to this
 RESYNC_STEPS = 50  # steps between fresh evaluations of the rotated sines of a random disturbance
 SAVE_TILT = 1e-3  # the expert saves the state of drones with |tilt| below this (singular G: below 1e-6)
+# rows of EnvScratch.step_rows: the six tracking errors, the three sums of the reward, the reward
+# and whether the drone left the safe box (1.0) or not (0.0)
+STEP_ERROR, STEP_POSITION, STEP_ATTITUDE, STEP_VELOCITY, STEP_REWARD, STEP_OUT = 0, 6, 7, 8, 9, 10
+STEP_ROWS = 11
 
 
 class DroneLanes(NamedTuple):
@@ -106,6 +110,7 @@ class EnvOutputs(NamedTuple):
     error_norm: np.ndarray  #: (N,) its Euclidean norm
     control: np.ndarray     #: (N, 6) the u applied to the plant
     residual: np.ndarray    #: (N, 6) residual_scale * action (the agent's acceleration)
+    expert_control: np.ndarray  #: (N, control size) residual env: the expert's u before the call, after it where reset
 
 
 class EnvScratch(NamedTuple):
@@ -118,6 +123,9 @@ class EnvScratch(NamedTuple):
     last: np.ndarray        #: (12, N) the state before the plant step
     disturbance: np.ndarray  #: (substeps, 3, 6, N) delta at the RK4 stage times
     reference: np.ndarray   #: (REF_ROWS, N) the reference rows of each drone's current and next sample
+    now: np.ndarray         #: (18, N) the reference at each drone's step after the plant (_after_plant, _observe)
+    step_rows: np.ndarray   #: (STEP_ROWS, N) _after_plant's error terms and reward (rows of StepRow)
+    obs_rows: np.ndarray    #: (obs_size, N) float32: the observation in lanes, before its transposition
     expert_u: np.ndarray    #: (6, N) the expert's new command
     sliding: np.ndarray     #: (6, N) its sliding variable
     singular: np.ndarray    #: (N,) bool
@@ -481,9 +489,9 @@ def _delay_and_apply(data, reset, active, lo, hi):
 def _after_plant(data, reset, active, lo, hi):
     """Phase 2 of the stepped drones, after the plant: divergence (back to the last state),
     the step count, the safe box, the reward's error terms and the reward (the measurement
-    follows, :func:`_measure`)."""
+    follows, :func:`_measure`). The reference at the new step goes into ``scr.now``, which
+    :func:`_observe` reads too."""
     cfg, lanes, out, scr = data.config, data.lanes, data.outputs, data.scratch
-    tab = cfg.ref_tables
     w = cfg.reward
     n_act = float(cfg.action_scale.shape[0])
     # whether each drone's new state is within the divergence limit, row by row (loops over
@@ -494,7 +502,6 @@ def _after_plant(data, reset, active, lo, hi):
     for j in range(lanes.x.shape[0]):
         for b in range(*lane_range(lo, hi)):
             within[b] = within[b] if abs(lanes.x[j, b]) <= cfg.divergence_limit else 0.0  # also catches NaN
-    # then drone by drone, in one pass: each drone's table row is read contiguously, its indices found once
     for b in range(*lane_range(lo, hi)):
         if not _stepped(reset, active, b):
             continue
@@ -503,78 +510,105 @@ def _after_plant(data, reset, active, lo, hi):
             for j in range(lanes.x.shape[0]):
                 lanes.x[j, b] = scr.last[j, b]
         lanes.step[b] += 1
-        r = lanes.reference[b]
-        k1 = lanes.step[b]
-        e_pos = 0.0
-        e_att = 0.0
-        e_vel = 0.0
+    _gather_reference(data, scr.now, lo, hi, 0, False)
+    # the error terms and the reward of every drone of the block, row by row, into step_rows;
+    # then kept for the stepped drones only. Each loop writes one row: with more, LLVM needs
+    # more run-time overlap checks than it makes, and the loop stays scalar.
+    now, rows = scr.now, scr.step_rows
+    for r in (STEP_POSITION, STEP_ATTITUDE, STEP_VELOCITY, STEP_OUT):
+        for b in range(*lane_range(lo, hi)):
+            rows[r, b] = 0.0
+    for j in range(6):
+        lim = cfg.position_limit if j < 3 else cfg.attitude_limit
+        vlim = cfg.speed_limit if j < 3 else cfg.rate_limit
+        tracked = cfg.tracked[j]  # 0 for phi, theta on the rotor plant (their reference rows are 0)
+        error, squares = rows[STEP_ERROR + j], rows[STEP_POSITION if j < 3 else STEP_ATTITUDE]
+        out_of_box, velocity = rows[STEP_OUT], rows[STEP_VELOCITY]
+        for b in range(*lane_range(lo, hi)):
+            inside = abs(lanes.x[j, b] - now[j, b]) <= lim and abs(lanes.x[6 + j, b]) <= vlim
+            out_of_box[b] = out_of_box[b] if inside else 1.0
+        for b in range(*lane_range(lo, hi)):
+            error[b] = (lanes.x[j, b] - now[j, b]) * tracked
+        for b in range(*lane_range(lo, hi)):
+            ec = _clip(error[b], lim)
+            squares[b] += ec * ec
+        for b in range(*lane_range(lo, hi)):
+            dc = _clip((lanes.x[6 + j, b] - now[6 + j, b]) * tracked, 2.0 * vlim)
+            velocity[b] += dc * dc
+    for b in range(*lane_range(lo, hi)):
+        rows[STEP_REWARD, b] = (w.alive - w.position * math.sqrt(rows[STEP_POSITION, b])
+                                - w.attitude * math.sqrt(rows[STEP_ATTITUDE, b])
+                                - w.velocity * math.sqrt(rows[STEP_VELOCITY, b]) - w.effort * scr.effort[b] / n_act
+                                - w.smoothness * scr.smooth[b] / n_act)
+    for b in range(*lane_range(lo, hi)):
+        if not _stepped(reset, active, b):
+            continue
+        if rows[STEP_OUT, b] != 0.0:
+            scr.bad[b] = True
         for j in range(6):
-            lim = cfg.position_limit if j < 3 else cfg.attitude_limit
-            vlim = cfg.speed_limit if j < 3 else cfg.rate_limit
-            tracked = cfg.tracked[j]  # 0 for phi, theta on the rotor plant (their reference rows are 0)
-            e = lanes.x[j, b] - tab[r, k1, j]
-            de = lanes.x[6 + j, b] - tab[r, k1, 6 + j]
-            if not (abs(e) <= lim) or not (abs(lanes.x[6 + j, b]) <= vlim):
-                scr.bad[b] = True
-            e *= tracked
-            de *= tracked
-            out.error[b, j] = e
-            ec = _clip(e, lim)
-            dc = _clip(de, 2.0 * vlim)
-            if j < 3:
-                e_pos += ec * ec
-            else:
-                e_att += ec * ec
-            e_vel += dc * dc
-        out.reward[b] = (w.alive - w.position * math.sqrt(e_pos) - w.attitude * math.sqrt(e_att)
-                         - w.velocity * math.sqrt(e_vel) - w.effort * scr.effort[b] / n_act
-                         - w.smoothness * scr.smooth[b] / n_act)
+            out.error[b, j] = rows[STEP_ERROR + j, b]
+        out.reward[b] = rows[STEP_REWARD, b]
 
 
 @jit
 def _observe(data, reset, active, lo, hi):
     """Phase 4: the observation rows (layout OBS_* of quad_env.envs.core), clipped, the divergence
     penalty and the flags of the reset and stepped drones. The sliding variable of an ARPTNSMC
-    expert is the s of (15) it just computed and is reused."""
+    expert is the s of (15) it just computed and is reused.
+
+    The observation is computed row by row into ``scr.obs_rows`` (loops over drones, which
+    vectorise; the reference rows from ``scr.now``, :func:`_after_plant`), then written drone by
+    drone into ``out.obs`` (N, size), whose rows are drones."""
     cfg, lanes, out, scr = data.config, data.lanes, data.outputs, data.scratch
     clip = cfg.obs_clip
-    obs = out.obs
-    reuse = cfg.residual and cfg.reuse_sliding
-    first_rotor = obs.shape[1] - 4
-    inv_hover = 1.0 / cfg.rotor_hover
-    tab = cfg.ref_tables  # (indexed per drone, not sliced: a row view would count references)
-    # drone by drone: obs is (N, size), so each drone's row is written contiguously
+    obs, rows, now = out.obs, scr.obs_rows, scr.now
+    for j in range(6):
+        for b in range(*lane_range(lo, hi)):
+            rows[OBS_ERROR + j, b] = _clip(lanes.meas[j, b] - now[j, b], clip)
+            rows[OBS_RATE + j, b] = _clip(lanes.meas[6 + j, b] - now[6 + j, b], clip)
+    if cfg.residual and cfg.reuse_sliding and _all_true(scr.expert_ran, lo, hi):
+        for j in range(6):
+            for b in range(*lane_range(lo, hi)):
+                rows[OBS_SLIDING + j, b] = _clip(scr.sliding[j, b], clip)
+    else:
+        reuse = cfg.residual and cfg.reuse_sliding
+        for j in range(6):
+            for b in range(*lane_range(lo, hi)):
+                if reuse and scr.expert_ran[b]:
+                    s = scr.sliding[j, b]
+                else:
+                    e = lanes.meas[j, b] - now[j, b]
+                    s = (lanes.meas[6 + j, b] - now[6 + j, b]) + p2_scalar(e, cfg.surface)
+                rows[OBS_SLIDING + j, b] = _clip(s, clip)
+    for j in range(3):
+        for b in range(*lane_range(lo, hi)):
+            rows[OBS_ATTITUDE + j, b] = _clip(lanes.meas[3 + j, b], clip)
+    for j in range(6):
+        for b in range(*lane_range(lo, hi)):
+            rows[OBS_REF_VELOCITY + j, b] = _clip(now[6 + j, b], clip)
+    for j in range(6):
+        for b in range(*lane_range(lo, hi)):
+            rows[OBS_REF_ACCEL + j, b] = _clip(now[12 + j, b] / cfg.ref_accel_scale, clip)
+    for j in range(6):
+        for b in range(*lane_range(lo, hi)):
+            rows[OBS_PREV_ACTION + j, b] = lanes.action_prev[j, b]
+    if cfg.residual:
+        for j in range(6):
+            offset, scale = cfg.expert_obs_offset[j], cfg.expert_obs_scale[j]
+            for b in range(*lane_range(lo, hi)):
+                rows[OBS_EXPERT + j, b] = _clip((lanes.expert_acc[j, b] - offset) / scale, clip)
+    size = obs.shape[1]
+    if cfg.rotors:  # the measured rotor speeds, w_i / w_hover - 1, after the other entries
+        inv_hover = 1.0 / cfg.rotor_hover
+        for j in range(4):
+            for b in range(*lane_range(lo, hi)):
+                rows[size - 4 + j, b] = _clip(lanes.meas[12 + j, b] * inv_hover - 1.0, clip)
+    # drone by drone: each drone's row of obs is written contiguously, then its flags
     for b in range(*lane_range(lo, hi)):
         if not (reset[b] or active[b]):
             continue
-        r = lanes.reference[b]
-        k = lanes.step[b]
-        from_expert = reuse and scr.expert_ran[b]
-        for j in range(6):
-            e = lanes.meas[j, b] - tab[r, k, j]
-            de = lanes.meas[6 + j, b] - tab[r, k, 6 + j]
-            s = scr.sliding[j, b] if from_expert else de + p2_scalar(e, cfg.surface)
-            obs[b, OBS_ERROR + j] = _clip(e, clip)
-            obs[b, OBS_RATE + j] = _clip(de, clip)
-            obs[b, OBS_SLIDING + j] = _clip(s, clip)
-        for j in range(3):
-            obs[b, OBS_ATTITUDE + j] = _clip(lanes.meas[3 + j, b], clip)
-        for j in range(6):
-            obs[b, OBS_REF_VELOCITY + j] = _clip(tab[r, k, 6 + j], clip)
-        for j in range(6):
-            obs[b, OBS_REF_ACCEL + j] = _clip(tab[r, k, 12 + j] / cfg.ref_accel_scale, clip)
-        for j in range(6):
-            obs[b, OBS_PREV_ACTION + j] = lanes.action_prev[j, b]
-        if cfg.residual:
-            for j in range(6):
-                obs[b, OBS_EXPERT + j] = _clip((lanes.expert_acc[j, b] - cfg.expert_obs_offset[j])
-                                               / cfg.expert_obs_scale[j], clip)
-        if cfg.rotors:  # the measured rotor speeds, w_i / w_hover - 1, after the other entries
-            for j in range(4):
-                obs[b, first_rotor + j] = _clip(lanes.meas[12 + j, b] * inv_hover - 1.0, clip)
-    for b in range(*lane_range(lo, hi)):
-        if not (reset[b] or active[b]):
-            continue
+        for c in range(size):
+            obs[b, c] = rows[c, b]
         norm = 0.0
         for j in range(6):
             norm += out.error[b, j] * out.error[b, j]
@@ -586,6 +620,26 @@ def _observe(data, reset, active, lo, hi):
         out.terminated[b] = bad
         out.diverged[b] = bad
         out.truncated[b] = (not bad) and lanes.step[b] >= cfg.horizon
+
+
+@per_drone
+def _expert_control(lanes, out, reset, only_reset, lo, hi):
+    """out.expert_control of the drones lo..hi (those with ``reset[b]`` if ``only_reset``): the
+    expert's u in lanes.expert_u, drone by drone."""
+    for b in range(*lane_range(lo, hi)):
+        if only_reset and not reset[b]:
+            continue
+        for j in range(out.expert_control.shape[1]):
+            out.expert_control[b, j] = lanes.expert_u[j, b]
+
+
+@per_drone
+def _all_true(flags, lo, hi):
+    """Every flag of lo..hi is set."""
+    for b in range(lo, hi):
+        if not flags[b]:
+            return False
+    return True
 
 
 # --------------------------------------------------------------------------------------
@@ -646,9 +700,15 @@ def _fill_reference(data, lo, hi, ahead=0):
     """scr.reference of every drone: its reference at step k + ``ahead`` (k its current step;
     k itself while k < ``ahead``, where the delay compensation of :func:`_expert_input` does not
     predict) and the next-sample rows one step later (both clipped to the table)."""
-    cfg, lanes, scr = data.config, data.lanes, data.scratch
+    _gather_reference(data, data.scratch.reference, lo, hi, ahead, True)
+
+
+@jit
+def _gather_reference(data, ref, lo, hi, ahead, with_next):
+    """The 18 reference rows of every drone of lo..hi at step k + ``ahead`` (:func:`_fill_reference`)
+    into ``ref``, and with ``with_next`` the 12 rows of the next sample after them (REF_NEXT)."""
+    cfg, lanes = data.config, data.lanes
     last = cfg.ref_tables.shape[1] - 1
-    ref = scr.reference
     # drone by drone: each drone's two table rows are read contiguously and its indices
     # computed once (row by row, the gather recomputed them for each of the 30 rows)
     if lo < hi and _same_sample(lanes, lo, hi):  # (episodes started together on one reference)
@@ -660,10 +720,11 @@ def _fill_reference(data, lo, hi, ahead=0):
             value = cfg.ref_tables[r, k_now, j]
             for b in range(*lane_range(lo, hi)):
                 ref[j, b] = value
-        for j in range(12):
-            value = cfg.ref_tables[r, k_next, j]
-            for b in range(*lane_range(lo, hi)):
-                ref[REF_NEXT + j, b] = value
+        if with_next:
+            for j in range(12):
+                value = cfg.ref_tables[r, k_next, j]
+                for b in range(*lane_range(lo, hi)):
+                    ref[REF_NEXT + j, b] = value
         return
     for b in range(*lane_range(lo, hi)):
         k = lanes.step[b]
@@ -672,8 +733,9 @@ def _fill_reference(data, lo, hi, ahead=0):
         r = lanes.reference[b]
         for j in range(18):
             ref[j, b] = cfg.ref_tables[r, k_now, j]
-        for j in range(12):
-            ref[REF_NEXT + j, b] = cfg.ref_tables[r, k_next, j]
+        if with_next:
+            for j in range(12):
+                ref[REF_NEXT + j, b] = cfg.ref_tables[r, k_next, j]
 
 
 @jit
@@ -869,6 +931,8 @@ def env_block(data, reset, active, action, lo, hi):
             _reset_lane(cfg, lanes, out, b)
     if any_reset:  # (most steps reset no drone of the block)
         _measure(data, reset, lo, hi)
+    if cfg.residual:  # the expert's u that this call's commands start from, drone-major as handed out
+        _expert_control(lanes, out, reset, False, lo, hi)
     command_phase(data, action, reset, active, lo, hi)
     _delay_and_apply(data, reset, active, lo, hi)
     rate_phase(data, reset, active, lo, hi)
@@ -897,6 +961,8 @@ def env_block(data, reset, active, action, lo, hi):
                 scr.bad[b] = True
     # 3. the expert's next command on the new measurements
     expert_phase(data, reset, active, lo, hi)
+    if cfg.residual and any_reset:  # a reset drone's is the one of its first instant
+        _expert_control(lanes, out, reset, True, lo, hi)
     # 4. observation and flags
     _observe(data, reset, active, lo, hi)
 

@@ -180,15 +180,12 @@ class _QuadVectorBase(VectorEnv):
             raise RuntimeError("call reset() before step()")
         self._check_actions(actions)
         b = self.batch
-        expert_u = b.uexp.copy() if self.residual else None
         mode = self.autoreset_mode
         if mode == AutoresetMode.NEXT_STEP and self._autoreset.any():
             rows = np.flatnonzero(self._autoreset)
             self._draw(rows)
             reset_mask = self._autoreset.copy()
             b.run(reset=reset_mask, active=~reset_mask, action=self._action)  # one call: reset and step
-            if self.residual:
-                expert_u[reset_mask] = b.uexp[reset_mask]
         else:
             if mode == AutoresetMode.DISABLED and self._autoreset.any():
                 raise RuntimeError("autoreset is disabled and some episodes are over: reset them with "
@@ -198,7 +195,7 @@ class _QuadVectorBase(VectorEnv):
         reward = b.reward.copy()
         terminated = b.terminated.copy()
         truncated = b.truncated.copy()
-        infos = self._infos(expert_u)
+        infos = self._infos(b.expert_control.copy() if self.residual else None)
         done = terminated | truncated
         if self.render_mode is not None:
             self._path.append(b.x[0, :3].copy())
