@@ -479,9 +479,9 @@ def _delay_and_apply(data, reset, active, lo, hi):
                 if _stepped(reset, active, b):
                     k = lanes.step[b]
                     scr.command[j, b] = lanes.delay_buffer[(k - delay) % (delay + 1) if k >= delay else 0, j, b]
-    for j in range(6):
-        for b in range(*lane_range(lo, hi)):
-            if _stepped(reset, active, b):
+    for b in range(*lane_range(lo, hi)):  # (drone by drone: each drone's row of out.control is contiguous)
+        if _stepped(reset, active, b):
+            for j in range(6):
                 out.control[b, j] = scr.command[j, b]
 
 
