@@ -237,13 +237,13 @@ def env_cost_table() -> str:
 #: The phases of :data:`ENV_COST_DATA`'s breakdown (the loops of scripts/env_cost.py), in the
 #: order of a step, and what each is.
 ENV_PHASES = {
-    "commands": "the residual's commanded acceleration and u",
+    "commands": "the expert's u copied out (info[\"expert_control\"]), the residual's commanded acceleration and u",
     "delay": "the action-delay buffer",
     "disturbance": "the disturbance of the period",
     "plant": "the plant (RK4)",
     "after_plant": "divergence, safe box, reward terms",
     "measure": "the measurement",
-    "expert": "the expert's next command (its reference rows included)",
+    "expert": "the expert's next command (its reference rows included; for a reset drone, its u copied out)",
     "reference_rows": "of which: the reference rows gathered per drone",
     "observe": "the observation, penalty and flags",
 }
