@@ -27,6 +27,7 @@ A drone gives bit-identical numbers whichever block, thread or batch size steps 
 
 from __future__ import annotations
 
+import enum
 import math
 from typing import NamedTuple
 
@@ -67,10 +68,21 @@ per_drone = jit
 SMOOTH_CLIP = 10.0  # |change of commanded acceleration| / smoothness_scale counted up to this
 RESYNC_STEPS = 50  # steps between fresh evaluations of the rotated sines of a random disturbance
 SAVE_TILT = 1e-3  # the expert saves the state of drones with |tilt| below this (singular G: below 1e-6)
-# rows of EnvScratch.step_rows: the six tracking errors, the three sums of the reward, the reward
-# and whether the drone left the safe box (1.0) or not (0.0)
-STEP_ERROR, STEP_POSITION, STEP_ATTITUDE, STEP_VELOCITY, STEP_REWARD, STEP_OUT = 0, 6, 7, 8, 9, 10
-STEP_ROWS = 11
+
+
+class StepRow(enum.IntEnum):
+    """Rows of ``EnvScratch.step_rows`` (:func:`_after_plant`): the six tracking errors (ERROR + j),
+    the reward's three sums of squares, the reward, and whether the drone left the safe box (1.0)."""
+
+    ERROR = 0
+    POSITION = 6
+    ATTITUDE = 7
+    VELOCITY = 8
+    REWARD = 9
+    OUT_OF_BOX = 10
+
+
+STEP_ROWS = StepRow.OUT_OF_BOX + 1
 
 
 class DroneLanes(NamedTuple):
@@ -124,7 +136,7 @@ class EnvScratch(NamedTuple):
     disturbance: np.ndarray  #: (substeps, 3, 6, N) delta at the RK4 stage times
     reference: np.ndarray   #: (REF_ROWS, N) the reference rows of each drone's current and next sample
     now: np.ndarray         #: (18, N) the reference at each drone's step after the plant (_after_plant, _observe)
-    step_rows: np.ndarray   #: (STEP_ROWS, N) _after_plant's error terms and reward (rows of StepRow)
+    step_rows: np.ndarray   #: (STEP_ROWS, N) _after_plant's error terms and reward (rows: StepRow)
     obs_rows: np.ndarray    #: (obs_size, N) float32: the observation in lanes, before its transposition
     expert_u: np.ndarray    #: (6, N) the expert's new command
     sliding: np.ndarray     #: (6, N) its sliding variable
@@ -514,16 +526,16 @@ def _after_plant(data, reset, active, lo, hi):
     # the error terms and the reward of every drone of the block, row by row, into step_rows;
     # then kept for the stepped drones only. Each loop writes one row: with more, LLVM needs
     # more run-time overlap checks than it makes, and the loop stays scalar.
-    now, rows = scr.now, scr.step_rows
-    for r in (STEP_POSITION, STEP_ATTITUDE, STEP_VELOCITY, STEP_OUT):
+    now, rows, r = scr.now, scr.step_rows, StepRow
+    for row in (r.POSITION, r.ATTITUDE, r.VELOCITY, r.OUT_OF_BOX):
         for b in range(*lane_range(lo, hi)):
-            rows[r, b] = 0.0
+            rows[row, b] = 0.0
     for j in range(6):
         lim = cfg.position_limit if j < 3 else cfg.attitude_limit
         vlim = cfg.speed_limit if j < 3 else cfg.rate_limit
         tracked = cfg.tracked[j]  # 0 for phi, theta on the rotor plant (their reference rows are 0)
-        error, squares = rows[STEP_ERROR + j], rows[STEP_POSITION if j < 3 else STEP_ATTITUDE]
-        out_of_box, velocity = rows[STEP_OUT], rows[STEP_VELOCITY]
+        error, squares = rows[r.ERROR + j], rows[r.POSITION if j < 3 else r.ATTITUDE]
+        out_of_box, velocity = rows[r.OUT_OF_BOX], rows[r.VELOCITY]
         for b in range(*lane_range(lo, hi)):
             inside = abs(lanes.x[j, b] - now[j, b]) <= lim and abs(lanes.x[6 + j, b]) <= vlim
             out_of_box[b] = out_of_box[b] if inside else 1.0
@@ -536,18 +548,18 @@ def _after_plant(data, reset, active, lo, hi):
             dc = _clip((lanes.x[6 + j, b] - now[6 + j, b]) * tracked, 2.0 * vlim)
             velocity[b] += dc * dc
     for b in range(*lane_range(lo, hi)):
-        rows[STEP_REWARD, b] = (w.alive - w.position * math.sqrt(rows[STEP_POSITION, b])
-                                - w.attitude * math.sqrt(rows[STEP_ATTITUDE, b])
-                                - w.velocity * math.sqrt(rows[STEP_VELOCITY, b]) - w.effort * scr.effort[b] / n_act
+        rows[r.REWARD, b] = (w.alive - w.position * math.sqrt(rows[r.POSITION, b])
+                                - w.attitude * math.sqrt(rows[r.ATTITUDE, b])
+                                - w.velocity * math.sqrt(rows[r.VELOCITY, b]) - w.effort * scr.effort[b] / n_act
                                 - w.smoothness * scr.smooth[b] / n_act)
     for b in range(*lane_range(lo, hi)):
         if not _stepped(reset, active, b):
             continue
-        if rows[STEP_OUT, b] != 0.0:
+        if rows[r.OUT_OF_BOX, b] != 0.0:
             scr.bad[b] = True
         for j in range(6):
-            out.error[b, j] = rows[STEP_ERROR + j, b]
-        out.reward[b] = rows[STEP_REWARD, b]
+            out.error[b, j] = rows[r.ERROR + j, b]
+        out.reward[b] = rows[r.REWARD, b]
 
 
 @jit
