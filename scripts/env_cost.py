@@ -81,110 +81,17 @@ def measure(threads: int, n: int, repeats: int) -> dict:
     return row
 
 
-def _profiled_blocks():
-    """A compiled copy of :func:`quad_env.envs.kernels.env_blocks` (one thread) whose block runs
-    the phases of :func:`quad_env.envs.kernels.env_block` in its order, the processor's
-    time-stamp counter read between them and the counts summed per phase into ``acc``."""
-    import llvmlite.ir as ir
-    from numba import types
-    from numba.extending import intrinsic
-
-    from quad_env.envs import kernels as K
-    from quad_env.lanes import lane_range, shifted
-    from quad_env.model import SINGULAR_TOLERANCE
-    from quad_env.parallel import claim_block
-    from quad_env.plant import LaneDisturbance, advance
-
-    @intrinsic
-    def cycle_counter(typingctx):
-        def codegen(context, builder, signature, args):
-            fn = builder.module.declare_intrinsic("llvm.readcyclecounter", fnty=ir.FunctionType(ir.IntType(64), []))
-            return builder.call(fn, [])
-        return types.uint64(), codegen
-
-    @numba.njit
-    def block(data, reset, active, action, lo, hi, acc):
-        cfg, lanes, out, scr = data.config, data.lanes, data.outputs, data.scratch
-        t0 = cycle_counter()
-        any_reset = False
-        for b in range(*lane_range(lo, hi)):
-            scr.bad[b] = False
-            scr.expert_ran[b] = False
-            if reset[b]:
-                any_reset = True
-                K._reset_lane(cfg, lanes, out, b)
-        if any_reset:
-            K._measure(data, reset, lo, hi)
-        if cfg.residual:
-            K._expert_control(lanes, out, reset, False, lo, hi)
-        K.command_phase(data, action, reset, active, lo, hi)
-        t1 = cycle_counter()
-        K._delay_and_apply(data, reset, active, lo, hi)
-        K.rate_phase(data, reset, active, lo, hi)
-        for b in range(*lane_range(lo, hi)):
-            scr.stepped[b] = K._stepped(reset, active, b)
-            if not scr.stepped[b]:
-                for j in range(6):
-                    scr.command[j, b] = 0.0
-        t2 = cycle_counter()
-        K._disturbances(data, scr.stepped, lo, hi)
-        t3 = cycle_counter()
-        for j in range(lanes.x.shape[0]):
-            for b in range(*lane_range(lo, hi)):
-                scr.last[j, b] = lanes.x[j, b]
-        advance(lanes.plant, lanes.x, scr.command, scr.held, LaneDisturbance(scr.disturbance), cfg.n_sub, cfg.h,
-                scr.work, lo, hi)
-        for j in range(lanes.x.shape[0]):
-            for b in range(*lane_range(lo, hi)):
-                if not scr.stepped[b]:
-                    lanes.x[j, b] = scr.last[j, b]
-        t4 = cycle_counter()
-        K._after_plant(data, reset, active, lo, hi)
-        t5 = cycle_counter()
-        K._measure(data, scr.stepped, lo, hi)
-        if not cfg.residual:
-            for b in range(*lane_range(lo, hi)):
-                if scr.stepped[b] and not scr.bad[b] and abs(lanes.tilt[b]) < SINGULAR_TOLERANCE:
-                    scr.bad[b] = True
-        t6 = cycle_counter()
-        K.expert_phase(data, reset, active, lo, hi)
-        if cfg.residual and any_reset:
-            K._expert_control(lanes, out, reset, True, lo, hi)
-        t7 = cycle_counter()
-        K._observe(data, reset, active, lo, hi)
-        t8 = cycle_counter()
-        for i, (a, b) in enumerate(((t0, t1), (t1, t2), (t2, t3), (t3, t4), (t4, t5), (t5, t6), (t6, t7), (t7, t8))):
-            acc[i] += b - a
-
-    @numba.njit
-    def blocks(blocks_, n_block, reset, active, action, data, acc):
-        n = reset.shape[0]
-        scratch, saved = data.scratch, data.expert_saved
-        ib = claim_block(blocks_)
-        while ib >= 0:
-            lo = ib * n_block
-            data.scratch = shifted(scratch, lo)
-            data.expert_saved = shifted(saved, lo)
-            block(data, reset, active, action, lo, min(n, lo + n_block), acc)
-            ib = claim_block(blocks_)
-        data.scratch = scratch
-        data.expert_saved = saved
-
-    return blocks
-
-
-#: The phases of the profile, in the order of a step (:data:`quad_env.benchmark.ENV_PHASES` names them).
-PROFILE_PHASES = ("commands", "delay", "disturbance", "plant", "after_plant", "measure", "expert", "observe")
-
-
 def phase_profile(repeats: int, n: int = 4096, steps: int = 200) -> dict:
     """ns per drone-step of each phase of the environment kernel within real steps: a vector env of
     ``n`` drones, zero residual, ``steps`` steps from a reset on one thread, run through
-    :func:`_profiled_blocks`; the run with the least wall time of ``repeats``. The time-stamp
-    counter's cycles are turned into ns by the run's total count over its wall time."""
+    :func:`quad_env.envs.kernels.clocked_blocks` (the environment kernel, with the time-stamp
+    counter read between the phases of :data:`~quad_env.envs.kernels.CLOCK_PHASES`); the run
+    with the least wall time of ``repeats``. The counter's cycles are turned into ns by the
+    run's total count over its wall time."""
     import gymnasium as gym
 
     import quad_env  # noqa: F401
+    from quad_env.envs.kernels import CLOCK_PHASES, clocked_blocks
 
     numba.set_num_threads(1)
     with warnings.catch_warnings():
@@ -193,26 +100,25 @@ def phase_profile(repeats: int, n: int = 4096, steps: int = 200) -> dict:
     batch = envs.unwrapped.batch
     data = batch.thread_data(1)[0]
     reset, active, action = np.zeros(n, dtype=np.bool_), np.ones(n, dtype=np.bool_), np.zeros((n, 6))
-    acc = np.zeros(len(PROFILE_PHASES), dtype=np.uint64)
+    clock = np.zeros(len(CLOCK_PHASES) + 1, dtype=np.uint64)  # (the last slot: the last reading)
     counter = np.array([0, batch.n_blocks], dtype=np.int64)
-    blocks = _profiled_blocks()
     envs.reset(seed=0)
-    blocks(counter, batch.block, reset, active, action, data, acc)  # compile
+    clocked_blocks(counter, batch.block, reset, active, action, data, clock)  # compile
     best = None
     for r in range(repeats):
         envs.reset(seed=r)
-        acc[:] = 0
+        clock[:] = 0
         start = time.perf_counter()
         for _ in range(steps):
             counter[0] = 0
-            blocks(counter, batch.block, reset, active, action, data, acc)
+            clocked_blocks(counter, batch.block, reset, active, action, data, clock)
         wall = time.perf_counter() - start
         if best is None or wall < best[0]:
-            best = (wall, acc.astype(np.float64))
+            best = (wall, clock[:-1].astype(np.float64))
     envs.close()
     wall, cycles = best
     ns_per_cycle = wall * 1e9 / cycles.sum()
-    per = {name: float(c * ns_per_cycle / (steps * n)) for name, c in zip(PROFILE_PHASES, cycles)}
+    per = {name: float(c * ns_per_cycle / (steps * n)) for name, c in zip(CLOCK_PHASES, cycles)}
     per["block"] = wall * 1e9 / (steps * n)
     return {"n": n, "block": int(batch.block), "steps": steps, "method": "cycle counter within steps",
             "ns_per_drone_step": per}

@@ -121,40 +121,38 @@ def test_the_env_phase_table_lists_every_phase_and_the_closed_loop():
     assert f"| **the whole step** (wall time; the phases sum to {parts:.0f}) | **500.0** |" in text
 
 
-def test_the_env_cost_profile_runs_the_steps_of_the_environment_kernel():
-    """scripts/env_cost.py times a copy of env_block with the cycle counter between its phases:
-    the copy must step the drones exactly as env_block does, or its table times another kernel."""
-    import importlib.util
+def test_the_clocked_kernel_that_env_cost_times_steps_as_the_environment_kernel():
+    """scripts/env_cost.py times the phases through kernels.clocked_blocks with a clock: it must
+    step the drones exactly as the environments' env_blocks does, and time every phase."""
     import warnings
 
     import gymnasium as gym
 
-    spec = importlib.util.spec_from_file_location("env_cost", docblocks.ROOT / "scripts" / "env_cost.py")
-    env_cost = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(env_cost)
+    from quad_env.envs.kernels import CLOCK_PHASES, clocked_blocks
+
     n, steps = 40, 12
     rng = np.random.default_rng(0)
     actions = rng.uniform(-1.5, 1.5, (steps, n, 6))
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
-        plain, profiled = (gym.make_vec("QuadTrackingResidual-v0", num_envs=n, sensor_noise=0.01,
-                                        vectorization_mode="vector_entry_point") for _ in range(2))
+        plain, clocked = (gym.make_vec("QuadTrackingResidual-v0", num_envs=n, sensor_noise=0.01,
+                                       vectorization_mode="vector_entry_point") for _ in range(2))
     plain.reset(seed=3)
-    profiled.reset(seed=3)
-    batch = profiled.unwrapped.batch
-    blocks = env_cost._profiled_blocks()
+    clocked.reset(seed=3)
+    batch = clocked.unwrapped.batch
     data = batch.thread_data(1)[0]
-    acc = np.zeros(len(env_cost.PROFILE_PHASES), dtype=np.uint64)
+    clock = np.zeros(len(CLOCK_PHASES) + 1, dtype=np.uint64)
     reset, active = np.zeros(n, dtype=np.bool_), np.ones(n, dtype=np.bool_)
     for k in range(steps):
         plain.unwrapped.batch.step(actions[k])
-        blocks(np.array([0, batch.n_blocks], dtype=np.int64), batch.block, reset, active, actions[k], data, acc)
+        clocked_blocks(np.array([0, batch.n_blocks], dtype=np.int64), batch.block, reset, active, actions[k], data,
+                       clock)
     for a, b in zip(plain.unwrapped.batch.outputs, batch.outputs):
         np.testing.assert_array_equal(a, b)
     np.testing.assert_array_equal(plain.unwrapped.batch.x, batch.x)
-    assert acc.min() > 0  # every phase was timed
+    assert clock[:-1].min() > 0  # every phase was timed
     plain.close()
-    profiled.close()
+    clocked.close()
 
 
 def test_env_cost_script_rejects_bad_repeats():

@@ -35,7 +35,7 @@ import numba
 import numpy as np
 from numba.core import types
 from numba.experimental import structref
-from numba.extending import overload
+from numba.extending import intrinsic, overload
 
 from controllers.activations import p2_scalar
 from controllers.cascade import lag_gain
@@ -919,8 +919,44 @@ def _rate_phase(data, reset, active, lo, hi):
 # --------------------------------------------------------------------------------------
 # The call
 # --------------------------------------------------------------------------------------
+#: The phases of :func:`env_block` that a ``clock`` times, in the order of a step
+#: (scripts/env_cost.py's phase table; :data:`quad_env.benchmark.ENV_PHASES` names them).
+CLOCK_PHASES = ("commands", "delay", "disturbance", "plant", "after_plant", "measure", "expert", "observe")
+
+
+@intrinsic
+def _cycle_counter(typingctx):
+    """The processor's time-stamp counter (``llvm.readcyclecounter``)."""
+    import llvmlite.ir as ir
+
+    def codegen(context, builder, signature, args):
+        fn = builder.module.declare_intrinsic("llvm.readcyclecounter", fnty=ir.FunctionType(ir.IntType(64), []))
+        return builder.call(fn, [])
+    return types.uint64(), codegen
+
+
+def clock_tick(clock, phase):
+    """With a ``clock`` (uint64 array, one slot per :data:`CLOCK_PHASES` and one for the last
+    reading): add the counter's cycles since the last tick to ``clock[phase]`` (phase -1: start).
+    With ``clock=None`` (the environments' calls) nothing is compiled in."""
+
+
+@overload(clock_tick, jit_options={"cache": True})
+def _clock_tick(clock, phase):
+    if isinstance(clock, (types.NoneType, types.Omitted)):
+        return lambda clock, phase: None
+
+    def impl(clock, phase):
+        now = _cycle_counter()
+        last = clock.shape[0] - 1
+        if phase >= 0:
+            clock[phase] += now - clock[last]
+        clock[last] = now
+    return impl
+
+
 @jit
-def env_block(data, reset, active, action, lo, hi):
+def env_block(data, reset, active, action, lo, hi, clock):
     """Reset (``reset``) or step (``active``) the drones lo..hi of the batch (module docstring).
 
     Most phases loop over the drones per row (state component, channel), the layout of the
@@ -931,8 +967,10 @@ def env_block(data, reset, active, action, lo, hi):
     The phases take ``data`` (:class:`EnvData`, one pointer) and read the records they use
     from it: handed the records themselves, a call copies every field of every record (about
     a thousand values) whatever the phase reads, which made up a third of a single drone's step.
+    ``clock`` times the phases (:func:`clock_tick`; scripts/env_cost.py).
     """
     cfg, lanes, out, scr = data.config, data.lanes, data.outputs, data.scratch
+    clock_tick(clock, -1)
     # 1. resets, commands and the disturbance of the period
     any_reset = False
     for b in range(*lane_range(lo, hi)):
@@ -946,6 +984,7 @@ def env_block(data, reset, active, action, lo, hi):
     if cfg.residual:  # the expert's u that this call's commands start from, drone-major as handed out
         _expert_control(lanes, out, reset, False, lo, hi)
     command_phase(data, action, reset, active, lo, hi)
+    clock_tick(clock, 0)
     _delay_and_apply(data, reset, active, lo, hi)
     rate_phase(data, reset, active, lo, hi)
     for b in range(*lane_range(lo, hi)):
@@ -953,7 +992,9 @@ def env_block(data, reset, active, action, lo, hi):
         if not scr.stepped[b]:
             for j in range(6):
                 scr.command[j, b] = 0.0
+    clock_tick(clock, 1)
     _disturbances(data, scr.stepped, lo, hi)
+    clock_tick(clock, 2)
     # 2. the plant, for the stepped drones (the others are put back), and what follows it
     n_state = lanes.x.shape[0]
     for j in range(n_state):
@@ -965,18 +1006,23 @@ def env_block(data, reset, active, action, lo, hi):
         for b in range(*lane_range(lo, hi)):
             if not scr.stepped[b]:
                 lanes.x[j, b] = scr.last[j, b]
+    clock_tick(clock, 3)
     _after_plant(data, reset, active, lo, hi)
+    clock_tick(clock, 4)
     _measure(data, scr.stepped, lo, hi)
     if not cfg.residual:
         for b in range(*lane_range(lo, hi)):
             if scr.stepped[b] and not scr.bad[b] and abs(lanes.tilt[b]) < SINGULAR_TOLERANCE:
                 scr.bad[b] = True
+    clock_tick(clock, 5)
     # 3. the expert's next command on the new measurements
     expert_phase(data, reset, active, lo, hi)
     if cfg.residual and any_reset:  # a reset drone's is the one of its first instant
         _expert_control(lanes, out, reset, True, lo, hi)
+    clock_tick(clock, 6)
     # 4. observation and flags
     _observe(data, reset, active, lo, hi)
+    clock_tick(clock, 7)
 
 
 @jit
@@ -991,6 +1037,13 @@ def env_blocks(blocks, block, reset, active, action, data):
     so they stay in the cache while the thread runs its blocks, and only the drones' state,
     the outputs and the tables travel through memory, whatever N.
     """
+    clocked_blocks(blocks, block, reset, active, action, data, None)
+
+
+@jit
+def clocked_blocks(blocks, block, reset, active, action, data, clock):
+    """:func:`env_blocks` with ``clock`` handed to :func:`env_block` (scripts/env_cost.py times
+    the phases with a clock; ``None`` compiles the plain kernel)."""
     n = reset.shape[0]  # (the lane arrays may be wider: DroneBatch.width)
     scratch, saved = data.scratch, data.expert_saved
     moved = False
@@ -1001,7 +1054,7 @@ def env_blocks(blocks, block, reset, active, action, data):
             data.scratch = shifted(scratch, lo)
             data.expert_saved = shifted(saved, lo)
             moved = True
-        env_block(data, reset, active, action, lo, min(n, lo + block))
+        env_block(data, reset, active, action, lo, min(n, lo + block), clock)
         ib = claim_block(blocks)
     if moved:  # (moving a record updates the reference count of each of its arrays: a fixed cost per call)
         data.scratch = scratch
