@@ -371,10 +371,10 @@ def _commands(data, action, reset, active, lo, hi):
     """Phase 1 of the stepped drones: commanded acceleration (expert + residual, or the agent's),
     u through the nominal G^-1 at the measured attitude, and the action-delay buffer.
 
-    Channel by channel over the drones, so that the loops vectorise (the divisions by G most
-    of all): the action (N, 6) is first copied into lanes, and the residual goes back into the
-    drone-major ``out.residual`` at the end. Every drone's values are computed; the stepped
-    drones' are stored. (The reward terms and bookkeeping of :func:`_count_action`, written out.)
+    Channel by channel over the drones: the action (N, 6) is first copied into lanes, and the
+    residual goes back into the drone-major ``out.residual`` at the end. Every drone's values
+    are computed; the stepped drones' are stored (:func:`_filtered` and :func:`_count_action`,
+    as on the rotor plant).
     """
     cfg, pn, lanes, out, scr = data.config, data.nominal, data.lanes, data.outputs, data.scratch
     for b in range(*lane_range(lo, hi)):
@@ -387,7 +387,6 @@ def _commands(data, action, reset, active, lo, hi):
         for j in range(6):
             act[j, b] = action[b, j]
     m = pn.mass
-    beta = cfg.residual_filter
     for j in range(6):
         # G of the nominal model: 1/m, 1/m, tilt/m, 1/J_x, 1/J_y, 1/J_z (1 where G is singular)
         gain = 1.0 / m if j < 3 else 1.0 / (pn.inertia_x if j == 3 else (pn.inertia_y if j == 4 else pn.inertia_z))
@@ -397,9 +396,7 @@ def _commands(data, action, reset, active, lo, hi):
         for b in range(*lane_range(lo, hi)):
             t_meas = lanes.tilt[b]
             gj = 1.0 if abs(t_meas) < SINGULAR_TOLERANCE else (t_meas / m if j == 2 else gain)
-            clipped = min(max(act[j, b], -1.0), 1.0)
-            # the residual_filter (_filtered): beta a_prev + (1 - beta) a, a itself for beta = 0
-            a = clipped if beta == 0.0 else beta * lanes.action_prev[j, b] + (1.0 - beta) * clipped
+            a = _filtered(cfg, lanes, j, b, min(max(act[j, b], -1.0), 1.0))
             res = scale * a
             if cfg.residual:
                 u = lanes.expert_u[j, b] + res / gj
@@ -409,11 +406,7 @@ def _commands(data, action, reset, active, lo, hi):
                 u = acmd / gj
             if _stepped(reset, active, b):
                 act[j, b] = res  # (the residual, for out.residual below)
-                dsm = _clip((acmd - lanes.acc_prev[j, b]) / smoothness, SMOOTH_CLIP)
-                scr.smooth[b] += dsm * dsm if lanes.step[b] > 0 else 0.0  # (+0.0: the same sum)
-                scr.effort[b] += a * a
-                lanes.acc_prev[j, b] = acmd
-                lanes.action_prev[j, b] = a
+                _count_action(lanes, scr, j, b, a, acmd, smoothness)
                 scr.command[j, b] = u
     for b in range(*lane_range(lo, hi)):
         if _stepped(reset, active, b):
