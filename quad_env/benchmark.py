@@ -46,17 +46,22 @@ ROTOR_DT = 2e-3
 
 def machine_facts() -> dict:
     """``date`` (UTC, ISO 8601), ``machine`` (the CPU model, from /proc/cpuinfo where there is
-    one), ``cpus`` (usable CPUs) and ``load_average`` (1 min, where available) of this run."""
+    one), ``vector_isa`` (the widest vector instructions the CPU reports, ``AVX-512``, ``AVX2``
+    or ``AVX``, which numba compiles the kernels for; where /proc/cpuinfo says), ``cpus``
+    (usable CPUs) and ``load_average`` (1 min, where available) of this run."""
     import datetime
     import os
     import platform
 
     model = platform.processor() or platform.machine()
+    flags: set = set()
     try:
         with open("/proc/cpuinfo", encoding="utf-8") as handle:
             for line in handle:
-                if line.startswith("model name"):
+                if line.startswith("model name") and not flags:
                     model = line.split(":", 1)[1].strip()
+                elif line.startswith("flags"):
+                    flags = set(line.split(":", 1)[1].split())
                     break
     except OSError:
         pass
@@ -66,9 +71,20 @@ def machine_facts() -> dict:
         cpus = os.cpu_count() or 1
     facts = {"date": datetime.datetime.now(datetime.timezone.utc).strftime("%Y-%m-%d %H:%M UTC"),
              "machine": model, "cpus": int(cpus)}
+    isa = next((name for flag, name in (("avx512f", "AVX-512"), ("avx2", "AVX2"), ("avx", "AVX")) if flag in flags),
+               None)
+    if isa is not None:
+        facts["vector_isa"] = isa
     if hasattr(os, "getloadavg"):
         facts["load_average"] = float(os.getloadavg()[0])
     return facts
+
+
+def machine_label(facts: dict) -> str:
+    """The machine of a run's JSON as the docs name it: the CPU model and, where the run
+    recorded it, its vector instructions ("AMD EPYC (AVX2)")."""
+    model = facts.get("machine", "?")
+    return f"{model} ({facts['vector_isa']})" if facts.get("vector_isa") else model
 
 
 #: The shared peer script (crazyflow's closed loop), beside the repository.
@@ -161,7 +177,7 @@ def readme_table() -> str:
                      f"≥ 0.7 × closed loop at 4096: {share:.2f} ×, {verdict(share, 0.7)}"))
     rows.append(("peak memory (the whole bench run)", f"{r['peak_memory_mb']:.0f} MB", ""))
     load = f", load average {r['load_average']:.2f} at the end" if "load_average" in r else ""
-    lines = [f"`quadtrack bench --save {BENCH_DATA}` on {r.get('date', '?')}, {r.get('machine', '?')}, "
+    lines = [f"`quadtrack bench --save {BENCH_DATA}` on {r.get('date', '?')}, {machine_label(r)}, "
              f"{r.get('cpus', '?')} CPUs, numba threads = {r.get('threads', '?')}{load}"
              + (" (quick)" if r.get("quick") else "") + ":", "",
              "| measurement | this run | target |", "| --- | --- | --- |"]
@@ -185,7 +201,7 @@ def peer_table() -> str:
     def cell(x):
         return "–" if x is None else (f"{x / 1e6:.2f} M" if x >= 1e6 else f"{x:,.0f}")
 
-    lines = [f"`python scripts/peer_comparison.py --peer-python PYTHON` on {r['date']}, {r['machine']}, "
+    lines = [f"`python scripts/peer_comparison.py --peer-python PYTHON` on {r['date']}, {machine_label(r)}, "
              f"{r['cpus']} CPUs; peer: {r['peer']}. Drone-steps per second:", "",
              "| N | quadtrack closed loop | quadtrack vector env | crazyflow | closed loop / crazyflow "
              "| vector env / closed loop |", "| --- | --- | --- | --- | --- | --- |"]
@@ -219,7 +235,7 @@ def env_cost_table() -> str:
 
     with open(ROOT / ENV_COST_DATA, encoding="utf-8") as handle:
         r = json.load(handle)
-    lines = [f"`python scripts/env_cost.py` on {r['date']}, {r['machine']}, {r['cpus']} CPUs (median of "
+    lines = [f"`python scripts/env_cost.py` on {r['date']}, {machine_label(r)}, {r['cpus']} CPUs (median of "
              f"{r['repeats']} interleaved runs). Drone-steps per second:", "",
              "| threads | N | block | closed loop | env kernel | vector env | kernel / closed loop "
              "| vector env / closed loop |", "| --- | --- | --- | --- | --- | --- | --- | --- |"]
@@ -313,7 +329,7 @@ def operation_table() -> str:
     with open(ROOT / PEER_DATA, encoding="utf-8") as handle:
         peer = json.load(handle)
     blocks = r["blocks"]
-    lines = [f"`python scripts/operation_count.py` on {r['date']}, {r['machine']}: floating-point operations "
+    lines = [f"`python scripts/operation_count.py` on {r['date']}, {machine_label(r)}: floating-point operations "
              "(an FMA counts two) per call of each block, counted in its machine code, and per drone-step:", "",
              "| part | block | flops per call | calls per drone-step | flops per drone-step |",
              "| --- | --- | --- | --- | --- |"]

@@ -26,7 +26,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
-from quad_env.benchmark import PEER_SCRIPT, peer_rate  # noqa: E402
+from quad_env.benchmark import PEER_SCRIPT, machine_label, peer_rate  # noqa: E402
 
 
 def main() -> int:
@@ -71,7 +71,7 @@ def main() -> int:
                 ax.loglog(*zip(*pts), marker="o", label=label)
         ax.set_xlabel("drones N")
         ax.set_ylabel("drone-steps per second")
-        ax.set_title(f"{result['date']}, {result['machine']}, {result['cpus']} CPUs")
+        ax.set_title(f"{result['date']}, {machine_label(result)}, {result['cpus']} CPUs")
         ax.grid(True, which="both", alpha=0.3)
         ax.legend(fontsize=8)
         fig.savefig(args.figure, dpi=110, bbox_inches="tight")

@@ -211,6 +211,31 @@ def test_bench_merges_env_results(capsys, monkeypatch):
     assert rc == 0 and "env_steps_per_s" not in json.loads(out)
 
 
+def test_machine_facts_name_the_vector_instructions_the_kernels_are_compiled_for(capsys, monkeypatch):
+    """The runs' JSON says which vector instructions the CPU has (numba compiles the kernels for
+    them, and the numbers depend on it: docs/PERFORMANCE.md), and the tables name them."""
+    import quad_env.benchmark
+    from quad_env.benchmark import machine_facts, machine_label
+
+    facts = machine_facts()
+    try:
+        flags = next(line for line in open("/proc/cpuinfo", encoding="utf-8") if line.startswith("flags")).split()
+    except (OSError, StopIteration):
+        flags = []
+    expected = "AVX-512" if "avx512f" in flags else "AVX2" if "avx2" in flags else "AVX" if "avx" in flags else None
+    assert facts.get("vector_isa") == expected
+    assert machine_label({"machine": "AMD EPYC", "vector_isa": "AVX2"}) == "AMD EPYC (AVX2)"
+    assert machine_label({"machine": "AMD EPYC"}) == "AMD EPYC"  # the data of earlier runs
+    fake = {"single_drone_steps_per_s": 1.0e6, "batch": [{"n": 64, "drone_steps_per_s": 2.0e6}],
+            "peak_memory_mb": 100.0, "threads": 2, "loop": "test", "quick": True}
+    monkeypatch.setattr(quad_env.benchmark, "run_benchmarks", lambda quick=False, peer=None: dict(fake))
+    monkeypatch.setitem(sys.modules, "quad_env.envs.benchmark", None)
+    monkeypatch.setattr(quad_env.benchmark, "machine_facts",
+                        lambda: {"machine": "CPU X", "vector_isa": "AVX2", "cpus": 2})
+    rc, out, _ = run_cli(capsys, "bench", "--quick")
+    assert rc == 0 and "CPU X (AVX2)" in out
+
+
 def test_bench_measures_the_peer_in_the_same_run_and_the_readme_table_judges_it(capsys, monkeypatch, tmp_path):
     import quad_env.benchmark
     import quad_env.docblocks

@@ -41,6 +41,8 @@ def _rate(x: float) -> str:
 
 
 def format_table(results: dict) -> str:
+    from quad_env.benchmark import machine_label
+
     lines = [f"closed loop: {results.get('loop', '')}, {results.get('threads', '?')} threads"
              + (" (quick)" if results.get("quick") else "")]
     rows = [("single drone, no records", _rate(results["single_drone_steps_per_s"]) + " steps/s")]
@@ -67,6 +69,8 @@ def format_table(results: dict) -> str:
         if key not in known and isinstance(value, (int, float)):
             rows.append((key.replace("_", " "), f"{value:,.4g}"))
     rows.append(("peak memory", f"{results['peak_memory_mb']:.0f} MB"))
+    if "machine" in results:
+        rows.append(("machine", machine_label(results)))
     width = max(len(k) for k, _ in rows)
     lines += [f"  {k:<{width}}  {v:>26}" for k, v in rows]
     return "\n".join(lines)
