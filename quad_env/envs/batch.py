@@ -17,7 +17,7 @@ import numpy as np
 from controllers.kernels import REF_ROWS, model_terms
 from quad_env.envs import kernels
 from quad_env.envs.core import EnvParams, build_config, paper_initial_states
-from quad_env.envs.episode import Episode, draw_episode, fixed_plant
+from quad_env.envs.episode import Episode, draw_episode
 from quad_env.loop import block_size, lane_width
 from quad_env.model import PAPER_PLANT
 from quad_env.parallel import run_blocks, thread_count
@@ -37,23 +37,13 @@ class DroneBatch:
         self.ref_start = np.ascontiguousarray(self.config.ref_tables[:, 0, :12])
         k = max(1, int(dict(params.disturbance_ranges).get("n_terms", 3))) if params.random_disturbance else 1
         self.n_terms = k
-        # The plant as the kernels read it: where the configuration draws none of its parameters
-        # (episode.fixed_plant), one record of scalars shared by all drones, as in the closed loop
-        # (the plant kernels then read no per-drone parameters: docs/PERFORMANCE.md); else one
-        # value per drone of every field, written at each drone's reset (write_episode).
-        fixed = fixed_plant(params)
-        self.shared_plant = fixed is not None
-        if self.shared_plant:
-            body = fixed[0].record()
-            tau = fixed[1]
-        else:
-            body = PlantParams(*(np.full(n, value) for value in params.plant.record()))
-            tau = params.motor_tau[0]
-        if params.rotors:  # the rigid body, tau_m (shared or per drone), w_max of the nominal motors
+        base = params.plant.record()
+        body = PlantParams(*(np.full(n, value) for value in base))
+        if params.rotors:  # the rigid body per drone, tau_m per drone, w_max of the nominal motors
             from quad_env.rotors import ROTOR_PLANT, RotorParams
 
-            inv_tau = 0.0 if tau == 0.0 else 1.0 / tau
-            plant = RotorParams(body, inv_tau if self.shared_plant else np.full(n, inv_tau), tau == 0.0,
+            tau = params.motor_tau[0]
+            plant = RotorParams(body, np.full(n, 0.0 if tau == 0.0 else 1.0 / tau), tau == 0.0,
                                 float(params.vehicle.w_max))
             n_state, n_held = ROTOR_PLANT.state_size, ROTOR_PLANT.held_size
         else:
@@ -147,13 +137,11 @@ class DroneBatch:
         lanes = self.lanes
         lanes.reference[i] = ep.reference_index
         lanes.x[:12, i] = ep.initial_state
-        if not self.shared_plant:  # (a shared plant is every episode's: fixed_plant)
-            body = lanes.plant.body if self.params.rotors else lanes.plant
-            for column, value in zip(body, ep.plant.record()):
-                column[i] = value
-            if self.params.rotors:
-                lanes.plant.inv_tau[i] = 0.0 if ep.motor_tau == 0.0 else 1.0 / ep.motor_tau
+        body = lanes.plant.body if self.params.rotors else lanes.plant
+        for column, value in zip(body, ep.plant.record()):
+            column[i] = value
         if self.params.rotors:  # every rotor at the episode plant's hover speed
+            lanes.plant.inv_tau[i] = 0.0 if ep.motor_tau == 0.0 else 1.0 / ep.motor_tau
             lanes.x[12:, i] = np.sqrt(ep.plant.mass * ep.plant.gravity / (4.0 * ep.plant.lift_coefficient))
         self.plant_scales[i] = ep.plant_scales
         lanes.d_offset[:, i] = ep.dist_offset
