@@ -306,3 +306,57 @@ def test_vector_env_numbers_do_not_depend_on_the_threads():
         numba.set_num_threads(before)
     for a, b in zip(*runs):
         np.testing.assert_array_equal(a, b)
+
+
+@pytest.mark.parametrize("env_id, kwargs", [
+    ("QuadTrackingResidual-v0", dict(mass_scale=1.1, drag_scale=0.9, sensor_noise=(0.01, 0.01, 0.02, 0.02),
+                                     disturbance="random-hybrid", residual_filter=0.5)),
+    ("QuadTracking-v0", dict(dynamics="rotors", vehicle="crazyflie", dt=0.01, motor_tau=0.03)),
+])
+def test_a_plant_shared_by_all_drones_steps_as_one_plant_per_drone(env_id, kwargs, monkeypatch):
+    """Where the configuration draws none of the plant's parameters the plant step reads one
+    record of scalars for all drones (quad_env.envs.episode.fixed_plant, EnvConfig.plant), the
+    closed loop's fast path: the same numbers, bit for bit, as the drones' own records,
+    autoresets included."""
+    import quad_env.envs.episode as episode_module
+
+    runs = []
+    for shared in (True, False):
+        if not shared:
+            monkeypatch.setattr(episode_module, "fixed_plant", lambda params: None)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            vec = gym.make_vec(env_id, num_envs=40, vectorization_mode="vector_entry_point", max_episode_steps=60,
+                               **kwargs)
+        assert vec.unwrapped.batch.config.shared_plant is shared
+        out = [vec.reset(seed=11)[0]]
+        rng = np.random.default_rng(5)
+        for _ in range(150):
+            obs, reward, terminated, truncated, info = vec.step(rng.uniform(-1.2, 1.2, vec.action_space.shape))
+            out += [obs, reward, terminated, truncated, info["error"], info["control"]]
+        out.append(vec.unwrapped.batch.x.copy())
+        runs.append(out)
+        vec.close()
+    for a, b in zip(*runs):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_the_plant_is_shared_exactly_when_no_episode_draws_it():
+    from quad_env.envs.core import make_env_params
+    from quad_env.envs.episode import fixed_plant
+
+    def make_params(kwargs):
+        return make_env_params(True, kwargs)
+
+    assert fixed_plant(make_params({})) is not None
+    plant, tau = fixed_plant(make_params(dict(mass_scale=1.2, inertia_scale=0.8)))
+    assert plant.mass == 1.2 * make_params({}).plant.mass and tau == 0.0
+    for drawn in (dict(mass_scale=(0.9, 1.1)), dict(inertia_scale=(0.9, 1.1)), dict(drag_scale=(0.9, 1.1)),
+                  dict(dynamics="rotors", motor_tau=(0.01, 0.02))):
+        assert fixed_plant(make_params(drawn)) is None, drawn
+    assert fixed_plant(make_params(dict(dynamics="rotors", motor_tau=0.02)))[1] == 0.02
+    assert QuadTrackingResidualVectorEnv(4).batch.config.shared_plant
+    assert not QuadTrackingResidualVectorEnv(4, preset="residual-benchmark").batch.config.shared_plant
+    # the kernel's shared record is every episode's plant
+    config = QuadTrackingResidualVectorEnv(4, mass_scale=1.2).batch.config
+    assert config.plant == fixed_plant(make_params(dict(mass_scale=1.2)))[0].record()

@@ -630,6 +630,8 @@ class EnvConfig(NamedTuple):
     thrust_rates: bool          #: rotors, tracking env: the action is thrust and body rates (kernels._rate_loop)
     rate_gain: float            #: k_omega [1/s] of that rate loop
     residual_filter: float      #: residual env: memory beta of the low-pass on the action (0: none)
+    shared_plant: bool          #: no episode draws the plant (episode.fixed_plant): the kernels read ``plant``
+    plant: object               #: that plant as one record of scalars (PlantParams; RotorParams on rotors)
     ref_tables: np.ndarray      #: (R, horizon + 1, 18) [Gamma_d, Gamma_d', Gamma_d''] at t = k dt
     dist_table: np.ndarray      #: (horizon, substeps, 3, 6) shared disturbance (or a (1, ...) dummy)
 
@@ -655,6 +657,7 @@ def build_config(params: EnvParams) -> EnvConfig:
     else:
         dist_tab = disturbance_table(params.disturbance, horizon, params.dt, params.substeps)
     reuse = params.expert is not None and params.expert.name == "arptnsmc" and not params.rotors
+    shared_plant, plant = _shared_plant_record(params)
     arr = lambda v: np.ascontiguousarray(v, dtype=np.float64)  # noqa: E731
     return EnvConfig(
         dt=float(params.dt), h=float(params.dt / params.substeps), n_sub=int(params.substeps),
@@ -671,10 +674,30 @@ def build_config(params: EnvParams) -> EnvConfig:
         ref_accel_scale=float(REF_ACCEL_OBS_SCALE), rotors=bool(params.rotors), tracked=tracked,
         rotor_hover=float(params.vehicle.hover_speed) if params.rotors else 1.0,
         predict=bool(params.delay_compensation), thrust_rates=params.action_type == "thrust-rates",
-        rate_gain=float(params.rate_gain), residual_filter=float(params.residual_filter), ref_tables=ref_tables,
+        rate_gain=float(params.rate_gain), residual_filter=float(params.residual_filter),
+        shared_plant=shared_plant, plant=plant, ref_tables=ref_tables,
         # a writable copy always: the shared table of quad_env.simulator is read-only, the random
         # family's dummy is not, and numba would compile the kernels once for each
         dist_table=np.array(dist_tab, dtype=np.float64, order="C", copy=True))
+
+
+def _shared_plant_record(params: EnvParams) -> tuple:
+    """``(shared, record)`` of :class:`EnvConfig`: where no episode draws the plant
+    (:func:`quad_env.envs.episode.fixed_plant`), True and every episode's plant as one record of
+    scalars, which the environment kernel's plant step reads in place of the drones' own
+    records (the closed loop's code: docs/PERFORMANCE.md). Else False and the configured plant,
+    a record of the same type that no kernel reads (a configuration has one compiled kernel
+    either way)."""
+    from quad_env.envs.episode import fixed_plant
+
+    fixed = fixed_plant(params)
+    plant, tau = (params.plant, float(params.motor_tau[0])) if fixed is None else fixed
+    record = plant.record()
+    if params.rotors:
+        from quad_env.rotors import RotorParams
+
+        record = RotorParams(record, 0.0 if tau == 0.0 else 1.0 / tau, tau == 0.0, float(params.vehicle.w_max))
+    return fixed is not None, record
 
 
 def paper_initial_states(params: EnvParams) -> np.ndarray:

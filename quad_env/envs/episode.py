@@ -46,6 +46,21 @@ class Episode:
     motor_tau: float = 0.0          # rotors: the episode's tau_m [s]
 
 
+def fixed_plant(params: EnvParams) -> tuple[QuadrotorParams, float] | None:
+    """``(plant, motor_tau)`` of every episode when the configuration draws none of the plant's
+    parameters (the mass, inertia and drag scales fixed and, on the rotor plant, tau_m fixed:
+    step 2 of the draws is empty), else None. It is the plant :func:`draw_episode` gives each
+    episode then, so the kernels may read one record for all drones (``EnvConfig.shared_plant``,
+    :func:`quad_env.envs.core.build_config`)."""
+    ranges = (params.mass_scale, params.inertia_scale, params.drag_scale)
+    if any(hi > lo for lo, hi in ranges):
+        return None
+    lo, hi = params.motor_tau
+    if params.rotors and hi > lo:
+        return None
+    return params.plant.scaled(*(lo for lo, _ in ranges)), lo
+
+
 def draw_episode(params: EnvParams, paper_x0: np.ndarray, ref_start: np.ndarray, n_terms: int,
                  rng: np.random.Generator) -> Episode:
     """Draw one episode (module docstring gives the order of the draws).

@@ -993,8 +993,12 @@ def env_block(data, reset, active, action, lo, hi, clock):
     for j in range(n_state):
         for b in range(*lane_range(lo, hi)):
             scr.last[j, b] = lanes.x[j, b]
-    advance(lanes.plant, lanes.x, scr.command, scr.held, LaneDisturbance(scr.disturbance), cfg.n_sub, cfg.h,
-            scr.work, lo, hi)
+    if cfg.shared_plant:  # one plant for all drones (no episode draws it): no per-drone parameter reads
+        advance(cfg.plant, lanes.x, scr.command, scr.held, LaneDisturbance(scr.disturbance), cfg.n_sub, cfg.h,
+                scr.work, lo, hi)
+    else:
+        advance(lanes.plant, lanes.x, scr.command, scr.held, LaneDisturbance(scr.disturbance), cfg.n_sub, cfg.h,
+                scr.work, lo, hi)
     for j in range(n_state):
         for b in range(*lane_range(lo, hi)):
             if not scr.stepped[b]:
