@@ -171,10 +171,16 @@ def readme_table() -> str:
                      f"≥ 60,000: {verdict(r['env_steps_per_s'], 6e4)}"))
     vector = by_n(r.get("vector_env", []))
     if vector:
-        share = vector.get(4096, 0.0) / batch[4096] if batch.get(4096) else float("nan")
+        # the closed loop of the vector env's alternating runs (quad_env.envs.benchmark), where
+        # the run has it (earlier runs: the batch row's, measured minutes before)
+        closed = {int(e["n"]): e["closed_loop_drone_steps_per_s"] for e in r["vector_env"]
+                  if "closed_loop_drone_steps_per_s" in e}
+        reference = closed.get(4096, batch.get(4096))
+        share = vector.get(4096, 0.0) / reference if reference else float("nan")
+        where = f" (runs alternating with the closed loop's, {rate(reference)})" if 4096 in closed else ""
         rows.append(("vector env, " + " / ".join(str(n) for n in vector) + " drones",
                      " / ".join(rate(v) for v in vector.values()) + " drone-steps/s",
-                     f"≥ 0.7 × closed loop at 4096: {share:.2f} ×, {verdict(share, 0.7)}"))
+                     f"≥ 0.7 × closed loop at 4096{where}: {share:.2f} ×, {verdict(share, 0.7)}"))
     rows.append(("peak memory (the whole bench run)", f"{r['peak_memory_mb']:.0f} MB", ""))
     load = f", load average {r['load_average']:.2f} at the end" if "load_average" in r else ""
     lines = [f"`quadtrack bench --save {BENCH_DATA}` on {r.get('date', '?')}, {machine_label(r)}, "

@@ -251,11 +251,63 @@ def test_env_benchmark_returns_the_documented_fields(monkeypatch):
     assert benchmark._single_env_rate(50, 1) > 0 and benchmark._vector_rate(8, 3, 1) > 0  # they run
     monkeypatch.setattr(benchmark, "_single_env_rate", lambda steps, repeats: 5.0e4)
     monkeypatch.setattr(benchmark, "_vector_rate", lambda n, steps, repeats, **kw: 1.0e6 + n)
+    monkeypatch.setattr(benchmark, "_interleaved_rates", lambda n, steps, repeats, target: (1.0e6 + n, 3.0e6 + n))
     out = benchmark.run_env_benchmarks(quick=True)
     assert out["env_steps_per_s"] == 5.0e4
     assert [e["n"] for e in out["vector_env"]] == [64, 1024, 4096]
     assert out["vector_env"][2]["drone_steps_per_s"] == 1.0e6 + 4096
+    assert out["vector_env"][2]["closed_loop_drone_steps_per_s"] == 3.0e6 + 4096
     assert out["residual_benchmark_drone_steps_per_s"] > 0
+
+
+def test_the_env_benchmark_alternates_vector_env_and_closed_loop_runs(monkeypatch):
+    """The vector env's runs and the closed loop's alternate, so their ratio (issue 13) is taken
+    in the same minute: after one calibration run of the closed loop, each of the vector env's
+    runs is followed by one of the closed loop over the calibrated horizon."""
+    import quad_env.benchmark
+    from quad_env.envs import benchmark
+
+    order = []
+
+    def fake_measure(n, *, steps=None, **kw):
+        order.append(("closed", n, steps))
+        return 2.0e6, 77
+
+    step = QuadTrackingResidualVectorEnv.step
+
+    def counted_step(self, actions):
+        order.append(("vector", self.num_envs))
+        return step(self, actions)
+
+    monkeypatch.setattr(quad_env.benchmark, "measure", fake_measure)
+    monkeypatch.setattr(QuadTrackingResidualVectorEnv, "step", counted_step)
+    vector, closed = benchmark._interleaved_rates(8, 2, 3, 0.1)
+    assert vector > 0 and closed == 2.0e6
+    runs = [o for o in order if o != ("vector", 8)]
+    assert order[0] == ("vector", 8) and order[1] == ("closed", 8, None)  # warm-up step, calibration
+    assert order[2:] == [("vector", 8), ("vector", 8), ("closed", 8, 77)] * 3
+    assert len(runs) == 4
+
+
+def test_the_readme_table_judges_the_vector_env_against_the_closed_loop_of_its_alternating_runs(
+        monkeypatch, tmp_path):
+    import json
+
+    import quad_env.benchmark
+    import quad_env.docblocks
+
+    run = {"single_drone_steps_per_s": 3.0e5, "batch": [{"n": 4096, "drone_steps_per_s": 5.0e6}],
+           "peak_memory_mb": 100.0, "threads": 2, "env_steps_per_s": 7.0e4,
+           "vector_env": [{"n": 4096, "drone_steps_per_s": 3.0e6, "closed_loop_drone_steps_per_s": 4.0e6}]}
+    saved = tmp_path / quad_env.benchmark.BENCH_DATA
+    saved.parent.mkdir(parents=True)
+    saved.write_text(json.dumps(run))
+    monkeypatch.setattr(quad_env.docblocks, "ROOT", tmp_path)
+    table = quad_env.benchmark.readme_table()
+    assert "alternating with the closed loop's, 4.00 M): 0.75 ×, met" in table  # 3 M / 4 M, not 3 M / 5 M
+    del run["vector_env"][0]["closed_loop_drone_steps_per_s"]  # a run before the key: the batch row's
+    saved.write_text(json.dumps(run))
+    assert "at 4096: 0.60 ×, **not met**" in quad_env.benchmark.readme_table()
 
 
 def test_padded_lane_arrays_change_no_drone():

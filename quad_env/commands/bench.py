@@ -63,6 +63,9 @@ def format_table(results: dict) -> str:
         rows.append(("gymnasium env (one drone)", _rate(results["env_steps_per_s"]) + " steps/s"))
     for entry in results.get("vector_env", []):
         rows.append((f"vector env of {entry['n']} drones", _rate(entry["drone_steps_per_s"]) + " drone-steps/s"))
+        if "closed_loop_drone_steps_per_s" in entry:  # (its runs alternate with these: quad_env.envs.benchmark)
+            rows.append((f"  closed loop, alternating runs, {entry['n']}",
+                         _rate(entry["closed_loop_drone_steps_per_s"]) + " drone-steps/s"))
     known = {"single_drone_steps_per_s", "single_drone_recorded_steps_per_s", "batch", "threads", "loop",
              "quick", "peak_memory_mb", "env_steps_per_s", "vector_env", "implicit_batch", "rotor_batch", "peer"}
     for key, value in results.items():

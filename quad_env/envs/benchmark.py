@@ -9,7 +9,11 @@
 * ``vector_env``: for N = 64, 1024 and 4096 drones, ``gym.make_vec(...,
   vectorization_mode="vector_entry_point")`` of the same id, drone-steps per second
   (N x steps / wall time) from a fresh reset over the first episode steps (the
-  transient, where ARPTNSMC works hardest, included);
+  transient, where ARPTNSMC works hardest, included). Its runs alternate with runs of the
+  closed loop of ``quadtrack bench`` at the same N (:func:`quad_env.benchmark.measure`'s
+  horizon), whose median is the entry's ``closed_loop_drone_steps_per_s``: the two figures
+  of the ratio that issue 13 judges are taken in the same minute, on a machine whose load
+  changes by the minute (the README's table divides by it);
 * ``residual_benchmark_drone_steps_per_s``: the same with 4096 drones of
   ``preset="residual-benchmark"`` (sensor noise, random disturbances, plant mismatch).
 
@@ -72,6 +76,33 @@ def _vector_rate(n: int, steps: int, repeats: int, **kwargs) -> float:
     return statistics.median(rates)
 
 
+def _interleaved_rates(n: int, steps: int, repeats: int, target_seconds: float) -> tuple[float, float]:
+    """(vector env, closed loop) median drone-steps per second at N = n, their runs alternating:
+    ``steps`` vector env steps from a reset (as :func:`_vector_rate`), then one closed-loop run
+    of :func:`quad_env.benchmark.measure` (the horizon of a first, untimed run's calibration,
+    about ``target_seconds``), ``repeats`` times."""
+    import gymnasium as gym
+
+    import quad_env  # noqa: F401
+    from quad_env.benchmark import measure
+
+    envs = gym.make_vec(ENV_ID, num_envs=n, vectorization_mode="vector_entry_point")
+    actions = np.zeros((n, 6), dtype=np.float32)
+    envs.reset(seed=0)
+    envs.step(actions)  # warm-up
+    horizon = measure(n, target_seconds=target_seconds, repeats=1)[1]  # (compiles or loads; calibrates)
+    vector, closed = [], []
+    for r in range(repeats):
+        envs.reset(seed=r)
+        start = time.perf_counter()
+        for _ in range(steps):
+            envs.step(actions)
+        vector.append(n * steps / (time.perf_counter() - start))
+        closed.append(measure(n, steps=horizon, repeats=1)[0])
+    envs.close()
+    return statistics.median(vector), statistics.median(closed)
+
+
 def run_env_benchmarks(quick: bool = False) -> dict:
     """Environment speeds (module docstring); ``quick`` shortens every measurement.
 
@@ -79,7 +110,7 @@ def run_env_benchmarks(quick: bool = False) -> dict:
     -------
     dict
         ``{"env_steps_per_s": x, "vector_env": [{"n": 64, "drone_steps_per_s": x,
-        "steps_per_s": x}, {"n": 1024, ...}, {"n": 4096, ...}],
+        "steps_per_s": x, "closed_loop_drone_steps_per_s": x}, {"n": 1024, ...}, {"n": 4096, ...}],
         "residual_benchmark_drone_steps_per_s": x}`` (rates in steps or drone-steps per second).
     """
     single_steps, repeats = (2000, 3) if quick else (10000, 5)
@@ -87,8 +118,9 @@ def run_env_benchmarks(quick: bool = False) -> dict:
     entries = []
     for n in (64, 1024, 4096):
         steps = max(20, (20000 if quick else 200000) // n)
-        rate = _vector_rate(n, steps, repeats)
-        entries.append({"n": n, "drone_steps_per_s": rate, "steps_per_s": rate / n})
+        rate, closed = _interleaved_rates(n, steps, repeats, 0.25 if quick else 1.0)
+        entries.append({"n": n, "drone_steps_per_s": rate, "steps_per_s": rate / n,
+                        "closed_loop_drone_steps_per_s": closed})
     out["vector_env"] = entries
     steps = 20 if quick else 50
     out["residual_benchmark_drone_steps_per_s"] = _vector_rate(4096, steps, repeats, preset="residual-benchmark")
