@@ -412,3 +412,36 @@ def test_the_plant_is_shared_exactly_when_no_episode_draws_it():
     # the kernel's shared record is every episode's plant
     config = QuadTrackingResidualVectorEnv(4, mass_scale=1.2).batch.config
     assert config.plant == fixed_plant(make_params(dict(mass_scale=1.2)))[0].record()
+
+
+def test_the_saturation_term_costs_its_weight_on_each_step_whose_rotor_command_was_cut():
+    """reward_weights["saturation"] (rotor plant): the reward drops by the weight on exactly the
+    steps whose applied rotor command the allocation cut, and the flight is the same; a weight of
+    0 (the default) leaves every reward as it was, and on model (5) the term does nothing."""
+    runs = []
+    for weight in (0.0, 7.0):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            vec = gym.make_vec("QuadRotorResidualBenchmark-v0", num_envs=16, vectorization_mode="vector_entry_point",
+                               reward_weights={"saturation": weight})
+        vec.reset(seed=3)
+        rng = np.random.default_rng(2)
+        rewards, flags, states = [], [], []
+        for _ in range(80):
+            _, reward, *_ = vec.step(rng.uniform(-1, 1, vec.action_space.shape))
+            rewards.append(reward.copy())
+            flags.append(vec.unwrapped.batch.outputs.control[:, 4].copy())
+            states.append(vec.unwrapped.batch.x.copy())
+        runs.append((np.array(rewards), np.array(flags), np.array(states)))
+        vec.close()
+    (r0, f0, x0), (r7, f7, x7) = runs
+    np.testing.assert_array_equal(x0, x7)
+    np.testing.assert_array_equal(f0, f7)
+    assert set(np.unique(f0)) == {0.0, 1.0}  # both kinds of step occur
+    np.testing.assert_allclose(r0 - r7, 7.0 * f0, rtol=0, atol=1e-9)
+    paper = []
+    for weight in (0.0, 7.0):
+        vec = QuadTrackingResidualVectorEnv(8, reward_weights={"saturation": weight})
+        vec.reset(seed=1)
+        paper.append([vec.step(np.full((8, 6), 0.9, dtype=np.float32))[1].copy() for _ in range(20)])
+    np.testing.assert_array_equal(*paper)

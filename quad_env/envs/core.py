@@ -24,9 +24,9 @@ import numpy as np
 from controllers.activations import ActivationParams, activation_params
 from quad_env.params import PAPER_PARAMS, QuadrotorParams
 
-REWARD_TERMS = ("alive", "position", "attitude", "velocity", "effort", "smoothness", "divergence")
+REWARD_TERMS = ("alive", "position", "attitude", "velocity", "effort", "smoothness", "divergence", "saturation")
 DEFAULT_REWARD_WEIGHTS = {"alive": 1.0, "position": 1.0, "attitude": 0.25, "velocity": 0.0,
-                          "effort": 0.01, "smoothness": 0.01, "divergence": 100.0}
+                          "effort": 0.01, "smoothness": 0.01, "divergence": 100.0, "saturation": 0.0}
 DEFAULT_SAFE_BOX = {"position": 3.0, "attitude": 1.2, "speed": 20.0, "rate": 50.0}
 DEFAULT_INITIAL_SPREAD = (0.5, 0.3, 0.2, 0.2)
 DEFAULT_TRACKING_SCALE = 20.0
@@ -593,6 +593,7 @@ class RewardWeights(NamedTuple):
     effort: float
     smoothness: float
     divergence: float
+    saturation: float  #: rotor plant: per step whose applied rotor command was cut by the allocation
 
 
 class EnvConfig(NamedTuple):
