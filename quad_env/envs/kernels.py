@@ -64,6 +64,7 @@ jit = numba.njit(cache=True, nogil=True, error_model="numpy")
 
 #: The row of the rotor plant's command that holds the allocation's saturation flag.
 SATURATED = ROTOR_INPUT_NAMES.index("saturated")
+
 # Small per-drone helpers: plain compiled functions, which LLVM inlines into the phases' loops.
 # (Inlined by numba, inline="always", they put a reference-count increment and decrement of
 # every array they touch into each iteration, and those loops stayed scalar.)
@@ -549,7 +550,7 @@ def _after_plant(data, reset, active, lo, hi):
                                 - w.attitude * math.sqrt(rows[r.ATTITUDE, b])
                                 - w.velocity * math.sqrt(rows[r.VELOCITY, b]) - w.effort * scr.effort[b] / n_act
                                 - w.smoothness * scr.smooth[b] / n_act)
-    if cfg.rotors and w.saturation != 0.0:  # the applied command's saturation flag (quad_env.rotors.allocate)
+    if cfg.rotors and w.saturation != 0.0:  # the applied command's saturation flag (quad_env.rotors.allocate_lane)
         saturated = scr.command[SATURATED]
         for b in range(*lane_range(lo, hi)):
             rows[r.REWARD, b] -= w.saturation * saturated[b]
