@@ -56,7 +56,9 @@ def _single_env_rate(steps: int, repeats: int) -> float:
     return statistics.median(rates)
 
 
-def _vector_rate(n: int, steps: int, repeats: int, **kwargs) -> float:
+def _vector_env(n: int, **kwargs):
+    """(envs, zero actions): ``gym.make_vec`` of :data:`ENV_ID` with n drones, reset and stepped
+    once (compiles or loads the kernels)."""
     import gymnasium as gym
 
     import quad_env  # noqa: F401
@@ -65,13 +67,21 @@ def _vector_rate(n: int, steps: int, repeats: int, **kwargs) -> float:
     actions = np.zeros((n, 6), dtype=np.float32)
     envs.reset(seed=0)
     envs.step(actions)  # warm-up
-    rates = []
-    for r in range(repeats):
-        envs.reset(seed=r)
-        start = time.perf_counter()
-        for _ in range(steps):
-            envs.step(actions)
-        rates.append(n * steps / (time.perf_counter() - start))
+    return envs, actions
+
+
+def _timed_vector_run(envs, actions, steps: int, seed: int) -> float:
+    """Drone-steps per second of ``steps`` steps of ``envs`` from a reset with ``seed``."""
+    envs.reset(seed=seed)
+    start = time.perf_counter()
+    for _ in range(steps):
+        envs.step(actions)
+    return actions.shape[0] * steps / (time.perf_counter() - start)
+
+
+def _vector_rate(n: int, steps: int, repeats: int, **kwargs) -> float:
+    envs, actions = _vector_env(n, **kwargs)
+    rates = [_timed_vector_run(envs, actions, steps, r) for r in range(repeats)]
     envs.close()
     return statistics.median(rates)
 
@@ -81,23 +91,13 @@ def _interleaved_rates(n: int, steps: int, repeats: int, target_seconds: float) 
     ``steps`` vector env steps from a reset (as :func:`_vector_rate`), then one closed-loop run
     of :func:`quad_env.benchmark.measure` (the horizon of a first, untimed run's calibration,
     about ``target_seconds``), ``repeats`` times."""
-    import gymnasium as gym
-
-    import quad_env  # noqa: F401
     from quad_env.benchmark import measure
 
-    envs = gym.make_vec(ENV_ID, num_envs=n, vectorization_mode="vector_entry_point")
-    actions = np.zeros((n, 6), dtype=np.float32)
-    envs.reset(seed=0)
-    envs.step(actions)  # warm-up
+    envs, actions = _vector_env(n)
     horizon = measure(n, target_seconds=target_seconds, repeats=1)[1]  # (compiles or loads; calibrates)
     vector, closed = [], []
     for r in range(repeats):
-        envs.reset(seed=r)
-        start = time.perf_counter()
-        for _ in range(steps):
-            envs.step(actions)
-        vector.append(n * steps / (time.perf_counter() - start))
+        vector.append(_timed_vector_run(envs, actions, steps, r))
         closed.append(measure(n, steps=horizon, repeats=1)[0])
     envs.close()
     return statistics.median(vector), statistics.median(closed)
