@@ -445,3 +445,46 @@ def test_the_saturation_term_costs_its_weight_on_each_step_whose_rotor_command_w
         vec.reset(seed=1)
         paper.append([vec.step(np.full((8, 6), 0.9, dtype=np.float32))[1].copy() for _ in range(20)])
     np.testing.assert_array_equal(*paper)
+
+
+@pytest.mark.parametrize("env_id, kwargs, mode", [
+    ("QuadTrackingResidual-v0", dict(sensor_noise=(0.01, 0.01, 0.02, 0.02), disturbance="random-hybrid"), "NextStep"),
+    ("QuadTracking-v0", {}, "SameStep"),
+    ("QuadTracking-v0", dict(dynamics="rotors", vehicle="crazyflie", dt=0.01), "NextStep"),
+    ("QuadTrackingResidual-v0", dict(dynamics="rotors", vehicle="crazyflie", dt=0.01), "SameStep"),
+])
+def test_a_step_hands_out_outputs_its_call_wrote_in_full_and_never_writes_them_again(env_id, kwargs, mode,
+                                                                                      monkeypatch):
+    """The vector env's step hands out the arrays its kernel call wrote, new ones at every step
+    (DroneBatch.renew_outputs), not copies of the batch's. So the call must write every entry of
+    them: with the new arrays filled with 0 / False and then with NaN / True before each call,
+    the steps hand out the same numbers, terminations and autoresets included. And what a step
+    handed out stays as it was over the later steps."""
+    from quad_env.envs.batch import DroneBatch
+
+    runs = []
+    for fill in (0, 1):
+        monkeypatch.setattr(DroneBatch, "_empty", staticmethod(
+            lambda a, fill=fill: np.full_like(a, (np.nan if a.dtype.kind == "f" else True) if fill else 0)))
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            vec = gym.make_vec(env_id, num_envs=24, vectorization_mode="vector_entry_point", max_episode_steps=40,
+                               autoreset_mode=mode, **kwargs)
+        vec.reset(seed=3)
+        rng = np.random.default_rng(2)
+        handed, kept, ends = [], [], 0
+        for _ in range(120):
+            obs, reward, terminated, truncated, info = vec.step(rng.uniform(-1.2, 1.2, vec.action_space.shape))
+            ends += int(np.sum(terminated | truncated))
+            out = [obs, reward, terminated, truncated] + [v for k, v in info.items()
+                                                          if isinstance(v, np.ndarray) and v.dtype != object]
+            handed += out
+            kept += [a.copy() for a in out]
+        assert ends > 24  # (episodes ended and were reset along the way)
+        for a, b in zip(handed, kept):  # not written again
+            np.testing.assert_array_equal(a, b)
+        assert not any(np.isnan(a).any() for a in kept if a.dtype.kind == "f")
+        runs.append(kept)
+        vec.close()
+    for a, b in zip(*runs):
+        np.testing.assert_array_equal(a, b)

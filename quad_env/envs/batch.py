@@ -6,7 +6,9 @@ allocated once): :meth:`DroneBatch.write_episode` stores a drawn
 drones of one mask and steps those of another in a single compiled call. The single
 environments hold a batch of one drone (run in the calling thread), the vector environment a
 batch of N (blocks of drones on all cores). Output arrays are overwritten by each call:
-callers copy what they hand out. The properties give drone-major views ((N, 12), (N, 6)).
+callers copy what they hand out, or give a call that writes every drone fresh ones
+(:meth:`DroneBatch.renew_outputs`) and hand those out. The properties give drone-major views
+((N, 12), (N, 6)).
 """
 
 from __future__ import annotations
@@ -88,6 +90,7 @@ class DroneBatch:
         self._thread_data: list = []
         self.data = self.thread_data(1)[0]
         self._serial = None
+        self._set_outputs = None
         self._blocks = np.array([0, self.n_blocks], dtype=np.int64)
 
     def _scratch(self, width: int) -> kernels.EnvScratch:
@@ -206,6 +209,30 @@ class DroneBatch:
             blocks[0] = 0
             kernel(blocks, block, none, all_, action, data)
         return step
+
+    def renew_outputs(self, copy: bool = False) -> None:
+        """Give the next calls new output arrays: uninitialised (``copy=False``), or copies of
+        the current ones.
+
+        A call writes every output of every drone it resets or steps (:class:`kernels.EnvOutputs`),
+        so after a call that resets or steps all N drones the new arrays are complete and the
+        caller can hand them out as they are: the vector env's step renews them before its call
+        instead of copying about 1.5 MB of outputs after it (4096 drones) on one core. The
+        arrays handed out before are not written again.
+        """
+        make = (lambda a: a.copy()) if copy else self._empty
+        self.outputs = outputs = kernels.EnvOutputs(*(make(a) for a in self.outputs))
+        if self._set_outputs is None:
+            # the compiled function itself, as in _serial_kernel: the dispatcher's typing of the
+            # ten arrays took about 9 us per call
+            data = self._thread_data[0][0]
+            kernels.set_outputs(data, outputs)
+            compiled = kernels.set_outputs.overloads.get((numba.typeof(data), numba.typeof(outputs)))
+            self._set_outputs = kernels.set_outputs if compiled is None else compiled.entry_point
+        for data, _, _ in self._thread_data:
+            self._set_outputs(data, outputs)
+
+    _empty = staticmethod(np.empty_like)  # (tests fill the new arrays instead, to see that a call writes them)
 
     def reset_rows(self, mask: np.ndarray | None = None) -> None:
         """Reset the drones in ``mask`` (all when None); their episodes must have been written."""

@@ -200,6 +200,27 @@ def make_env_data(config, expert, nominal, lanes, expert_state, expert_saved, ou
                    borrowed(expert_saved), borrowed(outputs), borrowed(scratch))
 
 
+@numba.njit(cache=True)
+def set_outputs(data, outputs):
+    """Point ``data`` (:class:`EnvData`) at the arrays of ``outputs`` (:class:`EnvOutputs`; the
+    caller keeps them alive: :meth:`~quad_env.envs.batch.DroneBatch.renew_outputs`)."""
+    data.outputs = borrowed(outputs)
+
+
+@numba.njit(cache=True)
+def copy_finite(source, target):
+    """``target[:] = source`` (C-contiguous arrays of one size; float32 or float64 into
+    float64) in one pass; whether every entry is finite. The vector env's check of its actions:
+    NumPy's cast, then its sum, took two passes."""
+    s, t = source.reshape(-1), target.reshape(-1)
+    bad = 0
+    for i in range(s.shape[0]):
+        v = np.float64(s[i])
+        t[i] = v
+        bad |= np.int64(not (abs(v) <= 1.7976931348623157e308))  # (an integer "or": the loop vectorises)
+    return bad == 0
+
+
 # --------------------------------------------------------------------------------------
 # Per-drone pieces
 # --------------------------------------------------------------------------------------

@@ -39,6 +39,9 @@ from gymnasium.vector.utils import batch_space
 from quad_env.envs.base import action_space, check_action, observation_space
 from quad_env.envs.batch import DroneBatch
 from quad_env.envs.core import make_env_params
+from quad_env.envs.kernels import copy_finite
+
+_FLOATS = (np.dtype(np.float32), np.dtype(np.float64))
 
 
 def _mode(value) -> AutoresetMode:
@@ -108,19 +111,21 @@ class _QuadVectorBase(VectorEnv):
             m = self._masks[key] = np.ones(self.num_envs, dtype=np.bool_)
         return m.copy()
 
-    def _infos(self, expert_u: np.ndarray | None) -> dict:
+    def _infos(self, expert_u: np.ndarray | None, copy: bool = True) -> dict:
+        """The info dict of the batch's outputs: copies of them, or (``copy=False``, outputs that
+        :meth:`DroneBatch.renew_outputs` made for this step alone) the arrays themselves."""
         b = self.batch
-        err = b.err.copy()
+        own = (lambda a: a.copy()) if copy else np.ascontiguousarray  # (the rotor plant's control is a view)
         info = {
-            "error": err,
-            "error_norm": b.error_norm.copy(),
-            "control": b.ctrl.copy(),
-            "diverged": b.diverged.copy(),
+            "error": own(b.err),
+            "error_norm": own(b.error_norm),
+            "control": own(b.ctrl),
+            "diverged": own(b.diverged),
             "time": b.step_count * self.params.dt,
         }
         if self.residual:
             info["expert_control"] = expert_u
-            info["residual_acceleration"] = b.resacc.copy()
+            info["residual_acceleration"] = own(b.resacc)
         for key in list(info):
             info["_" + key] = self._mask_key(key)
         return info
@@ -166,13 +171,16 @@ class _QuadVectorBase(VectorEnv):
 
     def _check_actions(self, actions) -> None:
         k = self.params.action_size
-        if type(actions) is np.ndarray and actions.shape == (self.num_envs, k) and actions.dtype.kind == "f":
-            # the common case: one copy, and one sum that is finite when every entry is
-            # (an overflowing sum of finite entries takes the full check below)
-            target = self._action[:, :k]
-            np.copyto(target, actions)
-            if math.isfinite(float(target.sum())):
-                return
+        if type(actions) is np.ndarray and actions.shape == (self.num_envs, k):
+            # the common case: one compiled pass that copies and tells whether every entry is finite
+            if k == 6 and actions.dtype in _FLOATS and actions.flags.c_contiguous:
+                if copy_finite(actions, self._action):
+                    return
+            elif actions.dtype.kind == "f":  # (one copy, and one sum that is finite when every entry is)
+                target = self._action[:, :k]
+                np.copyto(target, actions)
+                if math.isfinite(float(target.sum())):
+                    return
         self._action[:, :k] = check_action(actions, (self.num_envs, k), "actions")  # the kernel clips to [-1, 1]
 
     def step(self, actions):
@@ -181,21 +189,21 @@ class _QuadVectorBase(VectorEnv):
         self._check_actions(actions)
         b = self.batch
         mode = self.autoreset_mode
+        if mode == AutoresetMode.DISABLED and self._autoreset.any():
+            raise RuntimeError("autoreset is disabled and some episodes are over: reset them with "
+                               "reset(options={'reset_mask': mask})")
+        # the call below resets or steps all N drones, so it writes every entry of fresh outputs,
+        # which are handed out as they are (no copies; DroneBatch.renew_outputs)
+        b.renew_outputs()
         if mode == AutoresetMode.NEXT_STEP and self._autoreset.any():
             rows = np.flatnonzero(self._autoreset)
             self._draw(rows)
             reset_mask = self._autoreset.copy()
             b.run(reset=reset_mask, active=~reset_mask, action=self._action)  # one call: reset and step
         else:
-            if mode == AutoresetMode.DISABLED and self._autoreset.any():
-                raise RuntimeError("autoreset is disabled and some episodes are over: reset them with "
-                                   "reset(options={'reset_mask': mask})")
             b.step(self._action)
-        obs = b.obs.copy()
-        reward = b.reward.copy()
-        terminated = b.terminated.copy()
-        truncated = b.truncated.copy()
-        infos = self._infos(b.expert_control.copy() if self.residual else None)
+        obs, reward, terminated, truncated = b.obs, b.reward, b.terminated, b.truncated
+        infos = self._infos(b.expert_control if self.residual else None, copy=False)
         done = terminated | truncated
         if self.render_mode is not None:
             self._path.append(b.x[0, :3].copy())
@@ -208,6 +216,7 @@ class _QuadVectorBase(VectorEnv):
             for k in list(final_info):
                 final_info["_" + k] = done.copy()
             self._draw(rows)
+            b.renew_outputs(copy=True)  # (the reset writes the done drones' rows; what was handed out keeps the step's)
             b.reset_rows(done)
             obs[done] = b.obs[done]
             infos["final_obs"] = final_obs
