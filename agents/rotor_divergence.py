@@ -32,12 +32,14 @@ interval (so it can say "more", "fewer" or "no detectable difference").
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 
 import numpy as np
 
 ROOT = Path(__file__).resolve().parent.parent
 DATA = ROOT / "docs" / "data" / "rotor_divergence_study.json"
+EVALUATION = ROOT / "docs" / "data" / "rotor_benchmark_evaluation.json"  # (the report's: its episodes and seeds)
 STUDY_SEED_BASE = 1_000_050  #: first seed: after the report's 50 held-out episodes (1,000,000 + k)
 DEFAULT_EPISODES = 1000
 
@@ -117,6 +119,22 @@ def verdict(difference: dict) -> str:
     return "no detectable difference"
 
 
+def chance_of_no_more_lost(rate: float, episodes: int, runs: int) -> float:
+    """The probability that ``runs`` residual runs lose no larger share than the expert's
+    ``episodes`` episodes, every run and episode lost independently with probability ``rate``.
+
+    How often the target "no more diverged episodes than the expert", judged as the report
+    judges it (shares, X / runs <= Y / episodes), holds for a residual exactly as safe as the
+    expert: a sum over the expert's binomial count Y of the chance that the residual's count X
+    is at most Y runs / episodes.
+    """
+    def pmf(n: int, k: int) -> float:
+        return math.comb(n, k) * rate ** k * (1.0 - rate) ** (n - k)
+
+    return sum(pmf(episodes, y) * sum(pmf(runs, x) for x in range(min(runs, y * runs // episodes) + 1))
+               for y in range(episodes + 1))
+
+
 def markdown() -> str:
     """The block ``rotor-benchmark-divergence`` (from :data:`DATA`)."""
     d = json.loads(DATA.read_text())
@@ -142,10 +160,24 @@ def markdown() -> str:
               f"{ov['both']} are on episodes the expert loses too and {ov['residual_only']} on episodes it flies; "
               f"{ov['expert_only_saved_by_every_seed']} of the expert's {ex['lost']} lost episodes are flown by "
               "every seed's residual.",
+              _chance_sentence(ex["share"]),
               f"On the same episodes the residual's tail RMSE changes by {_rel(rc['rmse'])} and its chattering by "
               f"{_rel(rc['chattering'])} against the expert (two-level bootstrap over seeds and episodes).",
               "", f"(`{d['command']}`; data: docs/data/{DATA.name}.)"]
     return "\n".join(lines) + "\n"
+
+
+def _chance_sentence(rate: float) -> str:
+    """What the report's sample decides at the expert's measured rate (:func:`chance_of_no_more_lost`)."""
+    ev = json.loads(EVALUATION.read_text())["evaluation"]
+    episodes = int(ev["episodes"])
+    runs = episodes * len(ev["per_seed"])
+    chance = chance_of_no_more_lost(rate, episodes, runs)
+    none = (1.0 - rate) ** runs
+    return (f"A residual exactly as safe as the expert, both losing an episode independently with the expert's "
+            f"rate here ({100 * rate:.2f} %), would meet the target \"no more diverged episodes than the expert\" "
+            f"on the report's {episodes} episodes and {runs} runs with probability {chance:.0%} (when the expert "
+            f"loses none of its {episodes}, the residual must lose none of {runs}: probability {none:.0%}).")
 
 
 def _rel(r: dict) -> str:

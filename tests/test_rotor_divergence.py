@@ -69,3 +69,15 @@ def test_the_study_scripts_refuse_bad_input_with_status_2(script):
                           timeout=120)
     assert proc.returncode == 2 and "--episodes must be at least 2" in proc.stderr
     assert "Traceback" not in proc.stderr
+
+
+def test_the_chance_that_an_equally_safe_residual_meets_the_target_is_the_binomial_sum():
+    from agents.rotor_divergence import chance_of_no_more_lost
+
+    # one expert episode, two residual runs: (1 - p)^2 when the expert flies its episode, else 1
+    for p in (0.0, 0.3, 0.9, 1.0):
+        assert chance_of_no_more_lost(p, 1, 2) == pytest.approx((1 - p) ** 3 + p, abs=1e-15)
+    rng = np.random.default_rng(0)
+    expert, residual = rng.binomial(50, 0.007, 200_000), rng.binomial(250, 0.007, 200_000)
+    assert chance_of_no_more_lost(0.007, 50, 250) == pytest.approx(np.mean(residual / 250 <= expert / 50), abs=0.005)
+    assert chance_of_no_more_lost(0.007, 50, 250) < 0.5  # (the report's sample decides little at this rate)
