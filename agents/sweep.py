@@ -427,6 +427,8 @@ def validate_spec(spec: SweepSpec) -> None:
         if clash:
             raise ValueError(f"{', '.join(sorted(clash))} both fixed (--hyperparams) and in --grid")
         probes = spec.grid_configurations()
+    from agents.environments import check_env_kwargs
+
     for config in probes:
         for seed in spec.seeds:
             if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
@@ -434,6 +436,7 @@ def validate_spec(spec: SweepSpec) -> None:
             tc = spec.train_config(config, seed, "unused")
             tc.validate()
         check_algorithm_keys(spec.algo, tc.hyperparams)
+        check_env_kwargs(tc.env_id, tc.env_kwargs)  # (as quadtrack train does, before any trial starts)
 
 
 def _space_corners(space: dict) -> list[dict]:

@@ -145,6 +145,8 @@ BAD = {
     "seed in the evaluation range": ["--seeds", "100000"],
     "held-out seed too low": ["--eval-seed", "5"],
     "unknown environment": ["--env", "NoSuchEnv-v0"],
+    "bad environment keyword value": ["--env-kwargs", "initial_spread=(0.3, 0.1, 0.3, 0.1)"],  # (YAML: a string)
+    "unknown environment keyword": ["--env-kwargs", "initial_sprad=0.2"],
     "resume without a sweep": ["--resume"],
     "zero cpus per trial": ["--cpus-per-trial", "0"],
     "more cpus per trial than the machine": ["--cpus-per-trial", "3"],
