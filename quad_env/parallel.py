@@ -57,15 +57,31 @@ def _fetch_add(typingctx, counter):
 
 @numba.njit(cache=True, nogil=True, inline="always")
 def claim_block(blocks):
-    """The next unclaimed block of ``blocks`` (an int64 array [next, end] shared by the
-    threads of one :func:`run_blocks` call), or -1 when none is left.
+    """The next unclaimed block of ``blocks`` (an int64 array [next, end] or [next, end, parts]
+    shared by the threads of one :func:`run_blocks` call), or -1 when none is left.
 
     Every thread of a call loops ``ib = claim_block(blocks)`` until -1: a thread that the
     machine slows (another process, a late wake-up) takes fewer blocks instead of holding
     the others up, and each block is run exactly once.
+
+    With ``parts`` p > 1 (:func:`run_blocks` passes its thread count) the blocks are handed out
+    from p equal parts of the batch in turn: with two threads and 32 blocks, 0, 16, 1, 17, ...
+    So the threads run blocks that are far apart at any moment, not neighbours: the cache lines
+    that straddle the boundary of two neighbouring blocks (a drone's rows in the lane arrays, a
+    drone-major output row, the per-drone flags) are then written by one thread at a time,
+    instead of passing between the cores at every pass over the rows (false sharing). The
+    order changes no number (each drone's computation is its own).
     """
-    ib = _fetch_add(blocks)
-    return ib if ib < blocks[1] else -1
+    n = blocks[1]
+    parts = blocks[2] if blocks.shape[0] > 2 else 1
+    per_part = (n + parts - 1) // parts
+    while True:
+        i = _fetch_add(blocks)
+        if i >= parts * per_part:
+            return -1
+        ib = (i % parts) * per_part + i // parts  # (a permutation of 0 .. parts * per_part - 1)
+        if ib < n:
+            return ib
 
 
 def run_blocks(kernel, n_blocks: int, *args, threads: int | None = None, per_thread=None) -> None:
@@ -82,7 +98,7 @@ def run_blocks(kernel, n_blocks: int, *args, threads: int | None = None, per_thr
         extra = [(item,) for item in per_thread]
     else:
         extra = [()] * threads
-    blocks = np.array([0, n_blocks], dtype=np.int64)
+    blocks = np.array([0, n_blocks, threads], dtype=np.int64)  # (the threads take blocks far apart: claim_block)
     if threads == 1:
         kernel(blocks, *args, *extra[0])
         return

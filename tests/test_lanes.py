@@ -5,6 +5,8 @@ from typing import NamedTuple
 import numba
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from quad_env.lanes import BorrowedArray, borrowed, shifted
 from quad_env.parallel import claim_block
@@ -111,10 +113,10 @@ def test_run_blocks_hands_each_thread_its_own_item():
 
     run_blocks(kernel, 5, "t", threads=2, per_thread=["a", "b"])
     assert sorted(x[1:] for x in seen) == [("t", "a"), ("t", "b")]
-    assert seen[0][0] == (0, 5)  # one shared counter [next, end]
+    assert seen[0][0] == (0, 5, 2)  # one shared counter [next, end, parts]
     seen.clear()
     run_blocks(kernel, 5, "t", threads=1, per_thread=["a"])
-    assert seen == [((0, 5), "t", "a")]
+    assert seen == [((0, 5, 1), "t", "a")]
     with pytest.raises(ValueError, match="per_thread"):
         run_blocks(kernel, 5, "t", threads=2, per_thread=["a"])
 
@@ -138,3 +140,38 @@ def test_claimed_blocks_run_exactly_once_on_any_number_of_threads():
         ran = np.zeros(500, dtype=np.int64)
         run_blocks(_claim_all, 500, ran, 20000, threads=threads)
         np.testing.assert_array_equal(ran, 1)
+
+
+@numba.njit
+def _claim_order(blocks, out):
+    k = 0
+    ib = claim_block(blocks)
+    while ib >= 0:
+        out[k] = ib
+        k += 1
+        ib = claim_block(blocks)
+    return k
+
+
+@given(st.integers(1, 300), st.integers(1, 8))
+@settings(max_examples=200, deadline=None)
+def test_blocks_are_claimed_from_the_parts_in_turn_each_exactly_once(n, parts):
+    """claim_block with [next, end, parts]: every block once, and (claims taken one after the
+    other) from the parts of the batch in turn, so that threads claiming in turn run blocks far
+    apart (false sharing at the blocks' boundaries); [next, end] is the plain order."""
+    out = np.full(n + 1, -1, dtype=np.int64)
+    count = _claim_order(np.array([0, n, parts], dtype=np.int64), out)
+    assert count == n and sorted(out[:n].tolist()) == list(range(n))
+    per_part = -(-n // parts)
+    expected = [(i % parts) * per_part + i // parts for i in range(parts * per_part)]
+    assert out[:n].tolist() == [b for b in expected if b < n]
+    count = _claim_order(np.array([0, n], dtype=np.int64), out)
+    assert count == n and out[:n].tolist() == list(range(n))
+
+
+def test_two_parts_alternate_between_the_halves_of_the_batch():
+    out = np.zeros(40, dtype=np.int64)
+    assert _claim_order(np.array([0, 32, 2], dtype=np.int64), out) == 32
+    assert out[:6].tolist() == [0, 16, 1, 17, 2, 18]
+    assert _claim_order(np.array([0, 5, 2], dtype=np.int64), out) == 5
+    assert out[:5].tolist() == [0, 3, 1, 4, 2]
