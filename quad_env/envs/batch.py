@@ -27,6 +27,15 @@ from quad_env.params import PlantParams
 from quad_env.plant import rk4_work
 
 
+def _entry_point(function, *args):
+    """``function(*args)`` (compiles or loads the numba function for these argument types), then
+    the compiled function for those types itself, called without the dispatcher, which types
+    every argument of every call; the dispatcher if the compiled one is not found."""
+    function(*args)
+    compiled = function.overloads.get(tuple(numba.typeof(a) for a in args))
+    return function if compiled is None else compiled.entry_point
+
+
 class DroneBatch:
     """The drones of one environment configuration (module docstring)."""
 
@@ -187,10 +196,9 @@ class DroneBatch:
         of a single environment's step); a batch always passes the same types, so the
         compiled entry point is looked up once. The dispatcher is kept if it is not found.
         """
-        args = (np.zeros(2, dtype=np.int64), self.block, reset, active, action, self.data)
-        kernels.env_blocks(*args)  # compiles or loads the kernel for these types; runs no block ([0, 0])
-        compiled = kernels.env_blocks.overloads.get(tuple(numba.typeof(a) for a in args))
-        return kernels.env_blocks if compiled is None else compiled.entry_point
+        # (the call compiles or loads the kernel for these types and runs no block: [0, 0])
+        return _entry_point(kernels.env_blocks, np.zeros(2, dtype=np.int64), self.block, reset, active, action,
+                            self.data)
 
     def stepper(self, action: np.ndarray):
         """A function of no arguments that steps every drone with ``action`` (the caller's
@@ -222,13 +230,8 @@ class DroneBatch:
         """
         make = (lambda a: a.copy()) if copy else self._empty
         self.outputs = outputs = kernels.EnvOutputs(*(make(a) for a in self.outputs))
-        if self._set_outputs is None:
-            # the compiled function itself, as in _serial_kernel: the dispatcher's typing of the
-            # ten arrays took about 9 us per call
-            data = self._thread_data[0][0]
-            kernels.set_outputs(data, outputs)
-            compiled = kernels.set_outputs.overloads.get((numba.typeof(data), numba.typeof(outputs)))
-            self._set_outputs = kernels.set_outputs if compiled is None else compiled.entry_point
+        if self._set_outputs is None:  # (the dispatcher's typing of the ten arrays took about 9 us per call)
+            self._set_outputs = _entry_point(kernels.set_outputs, self._thread_data[0][0], outputs)
         for data, _, _ in self._thread_data:
             self._set_outputs(data, outputs)
 
