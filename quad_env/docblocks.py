@@ -53,6 +53,7 @@ BLOCKS: tuple[Block, ...] = (
     Block("rotor-benchmark-learned", "docs/RESIDUAL_RL.md", "agents.rotor_report:learned_markdown"),
     Block("rotor-benchmark-divergence", "docs/RESIDUAL_RL.md", "agents.rotor_divergence:markdown"),
     Block("rotor-benchmark-geometric", "docs/RESIDUAL_RL.md", "agents.rotor_geometric:markdown"),
+    Block("rotor-benchmark-shield", "docs/RESIDUAL_RL.md", "agents.rotor_shield:markdown"),
     Block("performance", "README.md", "quad_env.benchmark:readme_table"),
     Block("peer-comparison", "docs/PERFORMANCE.md", "quad_env.benchmark:peer_table"),
     Block("operation-count", "docs/PERFORMANCE.md", "quad_env.benchmark:operation_table"),

@@ -58,7 +58,7 @@ def test_study_counts_the_evaluation_episodes():
 
 
 @pytest.mark.parametrize("script", ["rotor_divergence_study.py", "rotor_geometric_tuning.py",
-                                    "rotor_residual_analysis.py"])
+                                    "rotor_residual_analysis.py", "rotor_shield_study.py"])
 def test_the_study_scripts_refuse_bad_input_with_status_2(script):
     import subprocess
     import sys
