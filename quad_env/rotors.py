@@ -97,6 +97,12 @@ class RotorParams(NamedTuple):
     w_max: float       #: largest rotor speed [rad/s] (inf: no saturation)
 
 
+def inverse_tau(tau: float) -> float:
+    """``RotorParams.inv_tau`` of a motor time constant: 1 / tau_m, and 0 for tau_m = 0 (an
+    instant motor, whose speed is set to the command)."""
+    return 0.0 if tau == 0.0 else 1.0 / tau
+
+
 @dataclass(frozen=True)
 class RotorVehicle:
     """A quadrotor with rotors: a body (:class:`~quad_env.params.QuadrotorParams`), a motor
@@ -144,7 +150,7 @@ class RotorVehicle:
 
     def record(self) -> RotorParams:
         tau = float(self.motor_tau)
-        return RotorParams(self.body.record(), 0.0 if tau == 0.0 else 1.0 / tau, tau == 0.0, float(self.w_max))
+        return RotorParams(self.body.record(), inverse_tau(tau), tau == 0.0, float(self.w_max))
 
     def authority(self) -> dict:
         """Largest angular accelerations about each axis at hover thrust [rad/s^2], and the

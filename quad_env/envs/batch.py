@@ -25,6 +25,7 @@ from quad_env.model import PAPER_PLANT
 from quad_env.parallel import run_blocks, thread_count
 from quad_env.params import PlantParams
 from quad_env.plant import rk4_work
+from quad_env.rotors import ROTOR_PLANT, RotorParams, inverse_tau
 
 
 def _entry_point(function, *args):
@@ -51,10 +52,8 @@ class DroneBatch:
         base = params.plant.record()
         body = PlantParams(*(np.full(n, value) for value in base))
         if params.rotors:  # the rigid body per drone, tau_m per drone, w_max of the nominal motors
-            from quad_env.rotors import ROTOR_PLANT, RotorParams
-
             tau = params.motor_tau[0]
-            plant = RotorParams(body, np.full(n, 0.0 if tau == 0.0 else 1.0 / tau), tau == 0.0,
+            plant = RotorParams(body, np.full(n, inverse_tau(tau)), tau == 0.0,
                                 float(params.vehicle.w_max))
             n_state, n_held = ROTOR_PLANT.state_size, ROTOR_PLANT.held_size
         else:
@@ -153,7 +152,7 @@ class DroneBatch:
         for column, value in zip(body, ep.plant.record()):
             column[i] = value
         if self.params.rotors:  # every rotor at the episode plant's hover speed
-            lanes.plant.inv_tau[i] = 0.0 if ep.motor_tau == 0.0 else 1.0 / ep.motor_tau
+            lanes.plant.inv_tau[i] = inverse_tau(ep.motor_tau)
             lanes.x[12:, i] = np.sqrt(ep.plant.mass * ep.plant.gravity / (4.0 * ep.plant.lift_coefficient))
         self.plant_scales[i] = ep.plant_scales
         lanes.d_offset[:, i] = ep.dist_offset

@@ -695,9 +695,9 @@ def _shared_plant_record(params: EnvParams) -> tuple:
     plant, tau = (params.plant, float(params.motor_tau[0])) if fixed is None else fixed
     record = plant.record()
     if params.rotors:
-        from quad_env.rotors import RotorParams
+        from quad_env.rotors import RotorParams, inverse_tau
 
-        record = RotorParams(record, 0.0 if tau == 0.0 else 1.0 / tau, tau == 0.0, float(params.vehicle.w_max))
+        record = RotorParams(record, inverse_tau(tau), tau == 0.0, float(params.vehicle.w_max))
     return fixed is not None, record
 
 
