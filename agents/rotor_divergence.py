@@ -42,6 +42,7 @@ DATA = ROOT / "docs" / "data" / "rotor_divergence_study.json"
 EVALUATION = ROOT / "docs" / "data" / "rotor_benchmark_evaluation.json"  # (the report's: its episodes and seeds)
 STUDY_SEED_BASE = 1_000_050  #: first seed: after the report's 50 held-out episodes (1,000,000 + k)
 DEFAULT_EPISODES = 1000
+SLOW_SHARE = 0.25  #: lost episodes "are the slow motors" when at most this share of all draws is as slow
 
 
 def study(models: list, env_id: str, env_kwargs: dict, *, episodes: int = DEFAULT_EPISODES,
@@ -74,12 +75,44 @@ def study(models: list, env_id: str, env_kwargs: dict, *, episodes: int = DEFAUL
     result = {"episodes": len(seeds), "seeds_from": seeds[0], "env_id": env_id,
               "training_seeds": [s for s, _, _ in models]}
     result.update(compare(expert_lost, lost, [s for s, _, _ in models], seeds))
+    result["draws"] = lost_draws(expert_lost, lost, *episode_draws(env_id, env_kwargs, seeds))
     column = lambda rs, k: [None if r is None else r[k] for r in rs]  # noqa: E731
     result["relative_change"] = {
         k: paired_relative_change(column(rows, k), column(expert_rows, k) * len(models),
                                   groups=groups if len(models) > 1 else None)
         for k in PAIRED_KEYS if k != "max_error"}
     return result
+
+
+def episode_draws(env_id: str, env_kwargs: dict, seeds) -> tuple[np.ndarray, np.ndarray]:
+    """The motor time constant tau_m [s] and the reference's name that each episode seeded
+    ``seeds[i]`` draws (the plant's, as the vector env draws it for drone i)."""
+    from agents.environments import make_vector_env
+
+    env = make_vector_env(env_id, len(seeds), env_kwargs)
+    try:
+        _, info = env.reset(seed=[int(s) for s in seeds])
+        inv_tau = np.array(env.unwrapped.batch.lanes.plant.inv_tau[:len(seeds)], dtype=np.float64)
+        tau = np.divide(1.0, inv_tau, out=np.zeros_like(inv_tau), where=inv_tau != 0)
+        return tau, np.array(info["reference"], dtype=object)
+    finally:
+        env.close()
+
+
+def lost_draws(expert_lost, residual_lost, tau, reference) -> dict:
+    """``draws`` of the study's JSON: the tau_m and references of the lost episodes (the expert's)
+    and runs (the residual's, every seed), and the share of all the episodes whose tau_m is at
+    least the smallest tau_m of a lost one (how far into the slow end of the range the losses are)."""
+    e = np.asarray(expert_lost, dtype=bool)
+    r = np.asarray(residual_lost, dtype=bool)
+    tau = np.asarray(tau, dtype=np.float64)
+    lost_tau = np.concatenate([tau[e], tau[np.nonzero(r)[1]]])
+    refs = list(reference[e]) + list(reference[np.nonzero(r)[1]])
+    return {"expert_lost_motor_tau": [float(t) for t in tau[e]],
+            "residual_lost_motor_tau": [float(t) for t in tau[np.nonzero(r)[1]]],
+            "lost_references": {str(name): refs.count(name) for name in sorted(set(refs))},
+            "motor_tau_range": [float(tau.min()), float(tau.max())],
+            "share_at_least_lost_min": (float(np.mean(tau >= lost_tau.min())) if lost_tau.size else None)}
 
 
 def compare(expert_lost, residual_lost, training_seeds: list, episode_seeds: list) -> dict:
@@ -163,8 +196,25 @@ def markdown() -> str:
               _chance_sentence(ex["share"]),
               f"On the same episodes the residual's tail RMSE changes by {_rel(rc['rmse'])} and its chattering by "
               f"{_rel(rc['chattering'])} against the expert (two-level bootstrap over seeds and episodes).",
+              *([_draws_sentence(d["draws"])] if "draws" in d else []),
               "", f"(`{d['command']}`; data: docs/data/{DATA.name}.)"]
     return "\n".join(lines) + "\n"
+
+
+def _draws_sentence(dr: dict) -> str:
+    """Where the lost episodes are in the benchmark's draws (:func:`lost_draws`)."""
+    taus = dr["expert_lost_motor_tau"] + dr["residual_lost_motor_tau"]
+    if not taus:
+        return "No episode is lost."
+    lo, hi = dr["motor_tau_range"]
+    refs = ", ".join(f"{name} {k}" for name, k in dr["lost_references"].items())
+    share = dr["share_at_least_lost_min"]
+    where = ("they are the slow motors, against which the expert's motor model, built at the low end of the "
+             "range, is most wrong (the expert statistics' last rows)" if share <= SLOW_SHARE else
+             "the losses are not confined to the slow end of the range")
+    return (f"The lost episodes and runs all have a motor time constant tau_m of {min(taus):.3f} s or more "
+            f"(the episodes draw tau_m in [{lo:.3f}, {hi:.3f}] s; {share:.0%} of them draw that much): {where}. "
+            f"Their references: {refs}.")
 
 
 def _chance_sentence(rate: float) -> str:

@@ -17,12 +17,20 @@ from pathlib import Path
 ENV_ID = "QuadRotorResidualBenchmark-v0"
 DATA = Path(__file__).resolve().parent.parent / "docs" / "data" / "rotor_benchmark_statistics.json"
 
-#: (name, what it is, the environment keywords over the preset's)
+#: (name, what it is, the environment keywords over the preset's, the controllers flown: None for all of
+#: :data:`CONTROLLERS`). The last three ask where the expert's lost episodes come from: its model of the
+#: motors is built at the low end of the benchmark's tau_m range (``expert_motor_tau``, 0.01 s).
 VARIANTS = (
-    ("benchmark", "the benchmark as specified", {}),
-    ("no-delay", "without the one-step action delay", {"action_delay": 0}),
+    ("benchmark", "the benchmark as specified", {}, None),
+    ("no-delay", "without the one-step action delay", {"action_delay": 0}, None),
     ("nominal-motors", "without the delay, tau_m = 0.02 s fixed, no mass/inertia mismatch",
-     {"action_delay": 0, "motor_tau": 0.02, "mass_scale": 1.0, "inertia_scale": 1.0}),
+     {"action_delay": 0, "motor_tau": 0.02, "mass_scale": 1.0, "inertia_scale": 1.0}, None),
+    ("slow-motors", "tau_m = 0.08 s fixed (the slow end of the range), the expert's motor model at 0.01 s "
+     "(the low end, as in the benchmark)", {"motor_tau": 0.08, "expert_motor_tau": 0.01}, ("arptnsmc",)),
+    ("slow-motors-matched", "tau_m = 0.08 s fixed, the expert's motor model at 0.08 s (matched)",
+     {"motor_tau": 0.08, "expert_motor_tau": 0.08}, ("arptnsmc",)),
+    ("middle-motor-model", "the benchmark with the expert's motor model at 0.045 s (the middle of the range)",
+     {"expert_motor_tau": 0.045}, ("arptnsmc",)),
 )
 
 #: (name, label, expert, environment keywords over the variant's; None: the preset's expert)
@@ -36,14 +44,16 @@ CONTROLLERS = (
 )
 
 
-def measure(episodes: int = 128, seed: int = 900_000) -> dict:
+def measure(episodes: int = 512, seed: int = 900_000) -> dict:
     """Fly every variant and controller on episodes seeded ``seed + k``; JSON-ready."""
     from agents.montecarlo import controller_summary, fly_chunk
 
     out = {"env": ENV_ID, "episodes": int(episodes), "seed": int(seed), "variants": {}}
-    for name, what, overrides in VARIANTS:
+    for name, what, overrides, flown in VARIANTS:
         rows = {}
         for cname, label, expert, extra in CONTROLLERS:
+            if flown is not None and cname not in flown:
+                continue
             kwargs = {**overrides, **(extra or {})}
             arrays = fly_chunk(ENV_ID, kwargs, expert, seed, 0, episodes)
             summary = controller_summary(arrays)
@@ -74,7 +84,8 @@ def markdown() -> str:
              "four [rad/s^2]; steps: median episode length (1000 = the full 10 s).", "",
              "| scenario | controller | diverged (95 % CI) | RMSE [m] | chattering | steps |",
              "|---|---|---|---|---|---|"]
-    for variant in d["variants"].values():
+    order = [name for name, *_ in VARIANTS if name in d["variants"]]  # (the JSON's keys are sorted)
+    for variant in (d["variants"][name] for name in order):
         for row in variant["controllers"].values():
             lo, hi = row["diverged_share_ci95"]
             lines.append(f"| {variant['description']} | {row['label']} | {row['diverged_share']:.0%} "

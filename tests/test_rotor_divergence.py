@@ -81,3 +81,38 @@ def test_the_chance_that_an_equally_safe_residual_meets_the_target_is_the_binomi
     expert, residual = rng.binomial(50, 0.007, 200_000), rng.binomial(250, 0.007, 200_000)
     assert chance_of_no_more_lost(0.007, 50, 250) == pytest.approx(np.mean(residual / 250 <= expert / 50), abs=0.005)
     assert chance_of_no_more_lost(0.007, 50, 250) < 0.5  # (the report's sample decides little at this rate)
+
+
+def test_the_draws_of_the_lost_episodes_say_whether_they_are_the_slow_motors():
+    from agents.rotor_divergence import _draws_sentence, lost_draws
+
+    tau = np.linspace(0.01, 0.08, 100)
+    reference = np.array(["butterfly", "lissajous"] * 50, dtype=object)
+    expert = np.zeros(100, dtype=bool)
+    expert[[95, 99]] = True
+    residual = np.zeros((2, 100), dtype=bool)
+    residual[0, 97] = residual[1, 99] = True
+    d = lost_draws(expert, residual, tau, reference)
+    assert d["expert_lost_motor_tau"] == pytest.approx([tau[95], tau[99]])
+    assert d["residual_lost_motor_tau"] == pytest.approx([tau[97], tau[99]])
+    assert d["lost_references"] == {"lissajous": 4}
+    assert d["share_at_least_lost_min"] == pytest.approx(0.05)
+    assert "they are the slow motors" in _draws_sentence(d)
+    residual[1, 2] = True  # a fast motor lost too (a butterfly episode)
+    d = lost_draws(expert, residual, tau, reference)
+    assert d["share_at_least_lost_min"] == pytest.approx(0.98)
+    assert "not confined to the slow end" in _draws_sentence(d)
+    assert d["lost_references"] == {"butterfly": 1, "lissajous": 4}
+
+
+def test_episode_draws_are_the_plants_the_vector_env_draws():
+    from agents.evaluate import load_pretrained_rotor
+    from agents.rotor_divergence import episode_draws
+
+    spec = load_pretrained_rotor()[0][1]
+    seeds = [1_000_050, 1_000_051, 1_000_052]
+    tau, reference = episode_draws(spec.env_id, spec.env_kwargs, seeds)
+    assert tau.shape == (3,) and ((0.01 <= tau) & (tau <= 0.08)).all()
+    assert set(reference) <= {"butterfly", "lissajous"}
+    again, _ = episode_draws(spec.env_id, spec.env_kwargs, seeds[::-1])
+    assert again[::-1].tolist() == tau.tolist()  # each episode's draw is its seed's
