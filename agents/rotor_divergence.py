@@ -58,7 +58,6 @@ def study(models: list, env_id: str, env_kwargs: dict, *, episodes: int = DEFAUL
         model_policy,
         zero_policy,
     )
-    from agents.stats import paired_relative_change
 
     seeds = held_out_seeds(seed, episodes)
     expert_eps, dt = evaluate_policy_on(env_id, env_kwargs, seeds, lambda env: zero_policy(env.action_space))
@@ -76,11 +75,8 @@ def study(models: list, env_id: str, env_kwargs: dict, *, episodes: int = DEFAUL
               "training_seeds": [s for s, _, _ in models]}
     result.update(compare(expert_lost, lost, [s for s, _, _ in models], seeds))
     result["draws"] = lost_draws(expert_lost, lost, *episode_draws(env_id, env_kwargs, seeds))
-    column = lambda rs, k: [None if r is None else r[k] for r in rs]  # noqa: E731
-    result["relative_change"] = {
-        k: paired_relative_change(column(rows, k), column(expert_rows, k) * len(models),
-                                  groups=groups if len(models) > 1 else None)
-        for k in PAIRED_KEYS if k != "max_error"}
+    result["relative_change"] = paired_changes(rows, expert_rows, groups, len(models),
+                                               [k for k in PAIRED_KEYS if k != "max_error"])
     return result
 
 
@@ -106,10 +102,11 @@ def lost_draws(expert_lost, residual_lost, tau, reference) -> dict:
     e = np.asarray(expert_lost, dtype=bool)
     r = np.asarray(residual_lost, dtype=bool)
     tau = np.asarray(tau, dtype=np.float64)
-    lost_tau = np.concatenate([tau[e], tau[np.nonzero(r)[1]]])
-    refs = list(reference[e]) + list(reference[np.nonzero(r)[1]])
+    runs = np.nonzero(r)[1]  # (the episode of each lost run)
+    lost_tau = np.concatenate([tau[e], tau[runs]])
+    refs = list(reference[e]) + list(reference[runs])
     return {"expert_lost_motor_tau": [float(t) for t in tau[e]],
-            "residual_lost_motor_tau": [float(t) for t in tau[np.nonzero(r)[1]]],
+            "residual_lost_motor_tau": [float(t) for t in tau[runs]],
             "lost_references": {str(name): refs.count(name) for name in sorted(set(refs))},
             "motor_tau_range": [float(tau.min()), float(tau.max())],
             "share_at_least_lost_min": (float(np.mean(tau >= lost_tau.min())) if lost_tau.size else None)}
@@ -230,7 +227,22 @@ def _chance_sentence(rate: float) -> str:
             f"loses none of its {episodes}, the residual must lose none of {runs}: probability {none:.0%}).")
 
 
-def _rel(r: dict) -> str:
+def _rel(r: dict, pairs: bool = True) -> str:
+    """A relative change of :func:`paired_changes`: mean [95 % interval] (and its number of pairs)."""
     if r.get("mean") is None:
         return "n/a"
-    return f"{r['mean']:+.1%} [{r['ci95'][0]:+.1%}, {r['ci95'][1]:+.1%}] ({r['pairs']:,} pairs)"
+    text = f"{r['mean']:+.1%} [{r['ci95'][0]:+.1%}, {r['ci95'][1]:+.1%}]"
+    return f"{text} ({r['pairs']:,} pairs)" if pairs else text
+
+
+def paired_changes(rows: list, expert_rows: list, groups: list, n_models: int, keys=("rmse", "chattering")) -> dict:
+    """``{key: treatment / expert - 1 per episode pair}`` (:func:`agents.stats.paired_relative_change`)
+    of ``rows``, the episode metrics of ``n_models`` policies on the expert's episodes one after the
+    other (``groups``: each row's training seed; a two-level bootstrap over seeds and episodes when
+    there are several)."""
+    from agents.stats import paired_relative_change
+
+    column = lambda rs, k: [None if r is None else r[k] for r in rs]  # noqa: E731
+    return {k: paired_relative_change(column(rows, k), column(expert_rows, k) * n_models,
+                                      groups=groups if n_models > 1 else None)
+            for k in keys}

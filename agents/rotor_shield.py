@@ -142,8 +142,8 @@ def study(models: list, env_id: str, env_kwargs: dict, *, shields=SHIELDS, episo
     :func:`agents.evaluate.load_pretrained_rotor`; every policy flies the episodes
     ``seed .. seed + episodes - 1``."""
     from agents.evaluate import episode_metrics, evaluate_policy_on, held_out_seeds, model_policy, zero_policy
-    from agents.rotor_divergence import verdict
-    from agents.stats import bootstrap_ci, paired_relative_change
+    from agents.rotor_divergence import paired_changes, verdict
+    from agents.stats import bootstrap_ci
 
     seeds = held_out_seeds(seed, episodes)
     expert_eps, dt = evaluate_policy_on(env_id, env_kwargs, seeds, lambda env: zero_policy(env.action_space))
@@ -151,8 +151,7 @@ def study(models: list, env_id: str, env_kwargs: dict, *, shields=SHIELDS, episo
     result = {"episodes": len(seeds), "seeds_from": seeds[0], "env_id": env_id,
               "training_seeds": [s for s, _, _ in models],
               "expert": {"lost": int(sum(e.diverged for e in expert_eps)), "runs": len(seeds)}}
-    column = lambda rs, k: [None if r is None else r[k] for r in rs]  # noqa: E731
-    rules, baseline_lost = [None, *shields], None
+    rules, baseline_lost, signal_runs = [None, *shields], None, []
     result["shields"] = []
     for rule in rules:
         lost, rows, groups, on_steps, flown_steps = [], [], [], 0, 0
@@ -170,8 +169,8 @@ def study(models: list, env_id: str, env_kwargs: dict, *, shields=SHIELDS, episo
             if rule is not None:
                 on_steps += int((np.stack(record)[:len(flying)] & flying).sum())
             else:
-                result.setdefault("_signals", []).append((np.stack(signal_rows)[:len(flying)], flying,
-                                                         np.array([e.diverged for e in eps]), lengths))
+                signal_runs.append((np.stack(signal_rows)[:len(flying)], flying,
+                                    np.array([e.diverged for e in eps]), lengths))
             lost.append([e.diverged for e in eps])
             rows += [episode_metrics(e, dt) for e in eps]
             groups += [train_seed] * len(eps)
@@ -186,12 +185,9 @@ def study(models: list, env_id: str, env_kwargs: dict, *, shields=SHIELDS, episo
             diff = lost.mean(axis=0) - baseline_lost.mean(axis=0)
             entry["difference"] = {"mean": float(diff.mean()), "ci95": bootstrap_ci(diff)}
             entry["verdict"] = verdict(entry["difference"])
-        entry["relative_change"] = {
-            k: paired_relative_change(column(rows, k), column(expert_rows, k) * len(models),
-                                      groups=groups if len(models) > 1 else None)
-            for k in ("rmse", "chattering")}
+        entry["relative_change"] = paired_changes(rows, expert_rows, groups, len(models))
         result["shields"].append(entry)
-    result["signals"] = _signal_percentiles(result.pop("_signals"))
+    result["signals"] = _signal_percentiles(signal_runs)
     return result
 
 
@@ -217,6 +213,8 @@ def _signal_percentiles(runs: list) -> dict:
 
 def markdown() -> str:
     """The block ``rotor-benchmark-shield`` (from :data:`DATA`)."""
+    from agents.rotor_divergence import _rel
+
     d = json.loads(DATA.read_text())
     ex = d["expert"]
     pct = lambda v: f"{100 * v:.2f} %"  # noqa: E731
@@ -232,7 +230,8 @@ def markdown() -> str:
         lines.append(f"| {'no shield (the shipped residual)' if s['rule'] is None else s['name']} | "
                      f"{s['lost']} of {s['runs']:,} ({pct(s['lost'] / s['runs'])}) | "
                      f"{', '.join(str(k) for k in s['per_seed'])} | {pct(s['shield_on_share'])} | {vs} | "
-                     f"{_rel(s['relative_change']['rmse'])} | {_rel(s['relative_change']['chattering'])} |")
+                     f"{_rel(s['relative_change']['rmse'], pairs=False)} | "
+                     f"{_rel(s['relative_change']['chattering'], pairs=False)} |")
     sig = d["signals"]
     names = {"tilt": "tilt [rad]", "rate": "roll/pitch rate [rad/s]", "rotor_speed": "rotor speed w/w_hover − 1"}
     lines += ["", "The signals over the unshielded residuals' steps (flown episodes), and in the last "
@@ -251,9 +250,3 @@ def markdown() -> str:
                "(paired by episode).")
     lines += ["", summary, "", f"(`{d['command']}`; data: docs/data/{DATA.name}.)"]
     return "\n".join(lines) + "\n"
-
-
-def _rel(r: dict) -> str:
-    if r.get("mean") is None:
-        return "n/a"
-    return f"{r['mean']:+.1%} [{r['ci95'][0]:+.1%}, {r['ci95'][1]:+.1%}]"

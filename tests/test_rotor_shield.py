@@ -77,7 +77,7 @@ def test_a_study_counts_what_the_shielded_policy_does():
     shielded = out["shields"][1]
     assert shielded["lost"] == sum(e.diverged for e in eps) and shielded["runs"] == 4
     flown = sum(e.length for e in eps)
-    on = sum(int(r[:][np.array([k < e.length for e in eps])].sum()) for k, r in enumerate(record))
+    on = sum(int(r[np.array([k < e.length for e in eps])].sum()) for k, r in enumerate(record))
     assert shielded["shield_on_share"] == pytest.approx(on / flown)
     assert 0 < shielded["shield_on_share"] < 1
     assert shielded["verdict"] in ("more", "fewer", "no detectable difference")
