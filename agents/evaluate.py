@@ -341,6 +341,7 @@ def evaluate_models(env_id: str, env_kwargs: dict, models: list, *, episodes: in
     return result
 
 
+from quad_env.envs.presets import OBSERVATION_ONLY as OBSERVATION_ONLY_KWARGS  # noqa: E402
 from quad_env.envs.presets import RESIDUAL_ONLY as RESIDUAL_ONLY_KWARGS  # noqa: E402  (one list)
 from quad_env.envs.presets import TRACKING_ONLY as TRACKING_ONLY_KWARGS  # noqa: E402
 
@@ -348,14 +349,15 @@ from quad_env.envs.presets import TRACKING_ONLY as TRACKING_ONLY_KWARGS  # noqa:
 def pure_rl_env_kwargs(env_id: str, env_kwargs: dict, pure_rl_trained_kwargs: dict | None = None) -> dict:
     """The keyword arguments of the pure-RL episodes: the residual evaluation's scenario (the
     registration keywords of ``env_id``, e.g. the benchmark preset of
-    ``QuadResidualBenchmark-v0``, then ``env_kwargs``) without the expert's keywords, with the
-    pure-RL model's own action mapping (``action_scale``, ``action_offset``, ``action_type``,
-    ``rate_gain``) as it was trained."""
+    ``QuadResidualBenchmark-v0``, then ``env_kwargs``) without the expert's keywords and the
+    residual's observation keywords (``observe_rotor_commands``), with the pure-RL model's own
+    action mapping (``action_scale``, ``action_offset``, ``action_type``, ``rate_gain``) and
+    observation keywords as it was trained."""
     from agents.environments import env_spec
 
     scenario = {**dict(env_spec(env_id).kwargs or {}), **env_kwargs}
-    out = {k: v for k, v in scenario.items() if k not in RESIDUAL_ONLY_KWARGS}
-    for k in TRACKING_ONLY_KWARGS:
+    out = {k: v for k, v in scenario.items() if k not in RESIDUAL_ONLY_KWARGS and k not in OBSERVATION_ONLY_KWARGS}
+    for k in TRACKING_ONLY_KWARGS + OBSERVATION_ONLY_KWARGS:
         if pure_rl_trained_kwargs and k in pure_rl_trained_kwargs:
             out[k] = pure_rl_trained_kwargs[k]
     return out

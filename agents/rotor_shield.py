@@ -48,7 +48,7 @@ from pathlib import Path
 
 import numpy as np
 
-from quad_env.envs.core import OBS_ATTITUDE, OBS_RATE, OBS_ROTOR_SPEEDS
+from quad_env.envs.core import OBS_ATTITUDE, OBS_RATE, OBS_ROTOR_SPEEDS, OBS_SIZE_RESIDUAL
 
 ROOT = Path(__file__).resolve().parent.parent
 DATA = ROOT / "docs" / "data" / "rotor_shield_study.json"
@@ -92,7 +92,7 @@ def signals(obs) -> dict:
     obs = np.asarray(obs)
     return {"tilt": np.maximum(abs(obs[:, OBS_ATTITUDE]), abs(obs[:, OBS_ATTITUDE + 1])),
             "rate": np.maximum(abs(obs[:, OBS_RATE + 3]), abs(obs[:, OBS_RATE + 4])),
-            "rotor_speed": obs[:, -OBS_ROTOR_SPEEDS:].max(axis=1)}
+            "rotor_speed": obs[:, OBS_SIZE_RESIDUAL:OBS_SIZE_RESIDUAL + OBS_ROTOR_SPEEDS].max(axis=1)}
 
 
 def danger(obs, shield: Shield):

@@ -403,6 +403,11 @@ def test_pure_rl_flies_the_same_scenario_without_the_expert_keywords():
     rotor = pure_rl_env_kwargs("QuadRotorResidualBenchmark-v0", {"residual_filter": 0.9},
                                {"action_type": "thrust-rates", "rate_gain": 10.0, "preset": "x"})
     assert rotor == {"preset": "rotor-residual-benchmark", "action_type": "thrust-rates", "rate_gain": 10.0}
+    # what the residual observes is its own; the pure-RL model's observation keywords are its own
+    seen = pure_rl_env_kwargs("QuadRotorResidualBenchmark-v0", {"observe_rotor_commands": True}, {})
+    assert seen == {"preset": "rotor-residual-benchmark"}
+    seen = pure_rl_env_kwargs("QuadRotorResidualBenchmark-v0", {}, {"observe_rotor_commands": True})
+    assert seen == {"preset": "rotor-residual-benchmark", "observe_rotor_commands": True}
 
 
 def test_hyperparameter_files_and_overrides():

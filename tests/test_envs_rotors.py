@@ -35,9 +35,10 @@ def make(env_id, **kwargs):
 @pytest.mark.parametrize("env_id, knobs", [
     ("QuadTrackingResidual-v0", dict(dynamics="rotors", expert_kwargs={"discretization": "implicit"})),
     ("QuadTracking-v0", dict(dynamics="rotors")),
-    ("QuadRotorResidualBenchmark-v0", dict(drag_scale=(0.7, 1.3), duration=0.5, residual_filter=0.5)),
+    ("QuadRotorResidualBenchmark-v0", dict(drag_scale=(0.7, 1.3), duration=0.5, residual_filter=0.5,
+                                           observe_rotor_commands=True)),
     ("QuadTracking-v0", TRACKING_KNOBS),
-    ("QuadTracking-v0", dict(TRACKING_KNOBS, action_type="thrust-rates")),
+    ("QuadTracking-v0", dict(TRACKING_KNOBS, action_type="thrust-rates", observe_rotor_commands=True)),
 ], ids=["residual", "tracking", "benchmark", "tracking-benchmark", "tracking-thrust-rates"])
 def test_checkers_on_rotor_envs(env_id, knobs):
     from gymnasium.utils.env_checker import check_env
@@ -63,7 +64,8 @@ def test_spaces_on_rotors():
     assert p.dynamics == "rotors" and p.expert is None and p.action_delay == 1  # the same scenario, no expert
 
 
-@pytest.mark.parametrize("extra", [{}, {"residual_filter": 0.7}], ids=["unfiltered", "residual-filter"])
+@pytest.mark.parametrize("extra", [{}, {"residual_filter": 0.7}, {"observe_rotor_commands": True}],
+                         ids=["unfiltered", "residual-filter", "rotor-commands"])
 def test_vector_drone_equals_single_env_seeded_seed_plus_i_on_rotors(extra):
     n = 3
     kwargs = dict(ROTOR_KNOBS, duration=0.2, **extra)  # 20 steps: every drone ends and is autoreset
@@ -273,6 +275,43 @@ def test_observation_holds_rotor_speeds_and_expert_virtual_accelerations():
     hover = u.params.vehicle.hover_speed
     np.testing.assert_allclose(obs[45:49], u.state[12:] / hover - 1.0, atol=1e-6)
     assert np.all(np.isfinite(obs)) and np.any(obs[39:45] != 0.0)
+
+
+@pytest.mark.parametrize("env_id, extra", [
+    ("QuadRotorResidualBenchmark-v0", {}),
+    ("QuadTracking-v0", {"preset": "rotor-residual-benchmark", "action_type": "thrust-rates"}),
+], ids=["residual", "tracking-thrust-rates"])
+def test_observed_rotor_commands_are_the_applied_ones_and_change_nothing_else(env_id, extra):
+    plain = make(env_id, **extra)
+    env = make(env_id, observe_rotor_commands=True, **extra)
+    size = plain.observation_space.shape[0]
+    assert env.observation_space.shape == (size + 4,)
+    assert env.unwrapped.params.obs_names[size:] == [f"rotor_command_{i}" for i in range(1, 5)]
+    hover = env.unwrapped.params.vehicle.hover_speed
+    rng = np.random.default_rng(2)
+    for episode in range(2):
+        o0, _ = plain.reset(seed=40 + episode)
+        o1, _ = env.reset(seed=40 + episode)
+        np.testing.assert_array_equal(o1[:size], o0)
+        assert np.all(o1[size:] == 0.0)  # a reset: no command applied yet
+        for _ in range(30):
+            a = rng.uniform(-1, 1, plain.action_space.shape)
+            o0, r0, t0, tr0, _ = plain.step(a)
+            o1, r1, t1, tr1, info = env.step(a)
+            np.testing.assert_array_equal(o1[:size], o0)
+            assert (r1, t1, tr1) == (r0, t0, tr0)
+            expected = np.clip(info["control"] / hover - 1.0, -10.0, 10.0).astype(np.float32)
+            np.testing.assert_allclose(o1[size:], expected, rtol=1e-6, atol=1e-6)
+            if t1 or tr1:
+                break
+    assert np.any(o1[size:] != 0.0)
+
+
+def test_rotor_commands_are_observed_on_the_rotor_plant_only():
+    with pytest.raises(ValueError, match="applies to dynamics='rotors' only"):
+        make("QuadTrackingResidual-v0", observe_rotor_commands=True)
+    with pytest.raises(ValueError, match="observe_rotor_commands must be True or False"):
+        make("QuadRotorResidualBenchmark-v0", observe_rotor_commands="yes")
 
 
 @pytest.mark.parametrize("kwargs, match", [

@@ -43,6 +43,9 @@ def test_each_signal_is_read_from_its_entries_and_trips_the_shield_alone():
     assert danger(obs, Shield("all", tilt=0.85, rate=6.0, rotor_speed=0.4)).tolist() == [True, True, True, False]
     with pytest.raises(ValueError, match="hold must be"):
         Shield("bad", hold=0)
+    # with observe_rotor_commands=True four command entries follow the speeds: not a signal
+    wider = np.concatenate([obs, np.full((len(obs), 4), 0.9, dtype=np.float32)], axis=1)
+    assert signals(wider)["rotor_speed"].tolist() == pytest.approx([0, 0, 0.5, 0])
 
 
 def test_the_shield_zeroes_the_drones_in_danger_for_hold_steps_after_the_last_danger():

@@ -49,6 +49,7 @@ OBS_EXPERT = 39        # residual env: (G u_expert - offset) / expert_obs_scale
 OBS_SIZE_TRACKING = 39
 OBS_SIZE_RESIDUAL = 45
 OBS_ROTOR_SPEEDS = 4   # rotors: 4 more entries after the above, w_i / w_hover - 1 (measured)
+OBS_ROTOR_COMMANDS = 4  # rotors, observe_rotor_commands: 4 more, the applied w_cmd_i / w_hover - 1
 DYNAMICS = ("paper", "rotors")
 DEFAULT_VEHICLE = "crazyflie"
 DEFAULT_MOTOR_TAU = 0.02
@@ -69,12 +70,16 @@ OBS_NAMES = ([f"error_{c}" for c in ("x", "y", "z", "phi", "theta", "psi")]
              + [f"prev_action_{j}" for j in range(6)]
              + [f"expert_accel_{c}" for c in ("x", "y", "z", "phi", "theta", "psi")])
 ROTOR_OBS_NAMES = [f"rotor_speed_{i}" for i in range(1, 5)]
+ROTOR_COMMAND_OBS_NAMES = [f"rotor_command_{i}" for i in range(1, 5)]
 
 
-def obs_names(residual: bool, dynamics: str = "paper") -> list:
-    """Names of the observation entries of an environment."""
+def obs_names(residual: bool, dynamics: str = "paper", rotor_commands: bool = False) -> list:
+    """Names of the observation entries of an environment (``rotor_commands``: with
+    ``observe_rotor_commands=True``)."""
     names = OBS_NAMES[:OBS_SIZE_RESIDUAL if residual else OBS_SIZE_TRACKING]
-    return names + (ROTOR_OBS_NAMES if dynamics == "rotors" else [])
+    if dynamics == "rotors":
+        names = names + ROTOR_OBS_NAMES + (ROTOR_COMMAND_OBS_NAMES if rotor_commands else [])
+    return names
 
 KWARG_DOCS = {
     "preset": "name of a scenario in quad_env.envs.presets.PRESETS; explicit kwargs override it",
@@ -97,6 +102,8 @@ KWARG_DOCS = {
     "rate_gain": "rotors, tracking env, thrust-rates: k_omega [1/s] of the body-rate loop (default 20)",
     "delay_compensation": "rotors, residual env: the expert acts on the state predicted action_delay periods "
                           "ahead by its nominal model (a Smith predictor)",
+    "observe_rotor_commands": "rotors: four more observation entries, the rotor commands applied in the period "
+                              "just flown (w_cmd / w_hover - 1; 0 at a reset)",
     "expert": "residual env: a registered controller's name (controllers.registry) or a compiled Controller",
     "expert_kwargs": "residual env: keyword arguments of the expert",
     "tp": "T_p of ARPTNSMC (the expert's and the observed surface's)",
@@ -260,6 +267,7 @@ class EnvParams:
     vehicle: Any = None           #: rotors: the nominal RotorVehicle (the expert's model; its w_max is the plant's)
     motor_tau: tuple = (0.0, 0.0)  #: rotors: tau_m range of the plant
     delay_compensation: bool = False  #: rotors: the expert acts on the state predicted action_delay ahead
+    observe_rotor_commands: bool = False  #: rotors: the applied rotor commands are observed too
     action_type: str = "rotor-speeds"  #: rotors, tracking env: ACTION_TYPES
     rate_gain: float = 0.0        #: rotors, tracking env, thrust-rates: k_omega [1/s] of the rate loop
     residual_filter: float = 0.0  #: residual env: memory of the low-pass on the agent's action (0: none)
@@ -284,7 +292,19 @@ class EnvParams:
     @property
     def obs_size(self) -> int:
         base = OBS_SIZE_RESIDUAL if self.residual else OBS_SIZE_TRACKING
-        return base + (OBS_ROTOR_SPEEDS if self.rotors else 0)
+        if not self.rotors:
+            return base
+        return base + OBS_ROTOR_SPEEDS + (OBS_ROTOR_COMMANDS if self.observe_rotor_commands else 0)
+
+    @property
+    def obs_rotor_speeds(self) -> int:
+        """Index of the first of the four measured rotor speeds in the observation (rotors)."""
+        return OBS_SIZE_RESIDUAL if self.residual else OBS_SIZE_TRACKING
+
+    @property
+    def obs_names(self) -> list:
+        """Names of the observation entries, in order (:func:`obs_names`)."""
+        return obs_names(self.residual, self.dynamics, self.observe_rotor_commands)
 
     @property
     def action_size(self) -> int:
@@ -446,7 +466,7 @@ def make_env_params(residual: bool, kwargs: dict | None = None, *, max_episode_s
         raise _err(f"dynamics must be one of {', '.join(DYNAMICS)}, got {dynamics!r}")
     rotors = dynamics == "rotors"
     for k in ("vehicle", "motor_tau", "thrust_to_weight", "delay_compensation", "expert_motor_tau", "action_type",
-              "rate_gain"):
+              "rate_gain", "observe_rotor_commands"):
         if k in merged and not rotors:
             raise _err(f"keyword {k!r} applies to dynamics='rotors' only")
     vehicle = None
@@ -573,6 +593,7 @@ def make_env_params(residual: bool, kwargs: dict | None = None, *, max_episode_s
         vehicle=vehicle,
         motor_tau=motor_tau,
         delay_compensation=_flag("delay_compensation", g("delay_compensation", False)),
+        observe_rotor_commands=_flag("observe_rotor_commands", g("observe_rotor_commands", False)),
         action_type=action_type,
         rate_gain=rate_gain,
         residual_filter=residual_filter,
@@ -628,6 +649,7 @@ class EnvConfig(NamedTuple):
     tracked: np.ndarray         #: (6,) 1 for the channels whose error counts (rotors: not phi, theta)
     rotor_hover: float          #: rotors: the nominal hover speed (observation scale) [rad/s]
     predict: bool               #: rotors: delay compensation of the expert (kernels._expert_input)
+    observe_commands: bool      #: rotors: the applied rotor commands are observed (after the rotor speeds)
     thrust_rates: bool          #: rotors, tracking env: the action is thrust and body rates (kernels._rate_loop)
     rate_gain: float            #: k_omega [1/s] of that rate loop
     residual_filter: float      #: residual env: memory beta of the low-pass on the action (0: none)
@@ -674,7 +696,8 @@ def build_config(params: EnvParams) -> EnvConfig:
         expert_obs_offset=arr(params.expert_obs_offset), expert_obs_scale=arr(params.expert_obs_scale),
         ref_accel_scale=float(REF_ACCEL_OBS_SCALE), rotors=bool(params.rotors), tracked=tracked,
         rotor_hover=float(params.vehicle.hover_speed) if params.rotors else 1.0,
-        predict=bool(params.delay_compensation), thrust_rates=params.action_type == "thrust-rates",
+        predict=bool(params.delay_compensation), observe_commands=bool(params.observe_rotor_commands),
+        thrust_rates=params.action_type == "thrust-rates",
         rate_gain=float(params.rate_gain), residual_filter=float(params.residual_filter),
         shared_plant=shared_plant, plant=plant, ref_tables=ref_tables,
         # a writable copy always: the shared table of quad_env.simulator is read-only, the random

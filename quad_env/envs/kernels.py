@@ -634,10 +634,16 @@ def _observe(data, reset, active, lo, hi):
                 rows[OBS_EXPERT + j, b] = _clip((lanes.expert_acc[j, b] - offset) / scale, clip)
     size = obs.shape[1]
     if cfg.rotors:  # the measured rotor speeds, w_i / w_hover - 1, after the other entries
+        first = size - (8 if cfg.observe_commands else 4)
         inv_hover = 1.0 / cfg.rotor_hover
         for j in range(4):
             for b in range(*lane_range(lo, hi)):
-                rows[size - 4 + j, b] = _clip(lanes.meas[12 + j, b] * inv_hover - 1.0, clip)
+                rows[first + j, b] = _clip(lanes.meas[12 + j, b] * inv_hover - 1.0, clip)
+        if cfg.observe_commands:  # then the rotor commands applied in the period just flown (0 at a reset)
+            for j in range(4):
+                for b in range(*lane_range(lo, hi)):
+                    applied = out.control[b, j] * inv_hover - 1.0 if _stepped(reset, active, b) else 0.0
+                    rows[first + 4 + j, b] = _clip(applied, clip)
     # drone by drone: each drone's row of obs is written contiguously, then its flags
     for b in range(*lane_range(lo, hi)):
         if not (reset[b] or active[b]):

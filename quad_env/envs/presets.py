@@ -100,6 +100,9 @@ RESIDUAL_ONLY = ("expert", "expert_kwargs", "residual_scale", "expert_obs_scale"
                  "residual_filter")
 #: Keywords that only the tracking environment takes (its action mapping).
 TRACKING_ONLY = ("action_scale", "action_offset", "action_type", "rate_gain")
+#: Keywords of what a policy observes, not of the scenario: a trained model's own
+#: (agents.evaluate.pure_rl_env_kwargs takes them from the pure-RL model, not the residual's).
+OBSERVATION_ONLY = ("observe_rotor_commands",)
 
 
 def preset_names() -> list[str]:

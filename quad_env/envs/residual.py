@@ -67,7 +67,8 @@ class QuadTrackingResidualEnv(QuadEnvBase):
 
     Those of ``QuadTracking-v0`` without its action mapping (``action_scale``, ``action_offset``,
     ``action_type``, ``rate_gain``), plus ``expert``, ``expert_kwargs``, ``residual_scale``,
-    ``residual_filter``, ``expert_obs_scale`` and (rotors) ``delay_compensation``; ``preset`` =
+    ``residual_filter``, ``expert_obs_scale`` and (rotors) ``delay_compensation``,
+    ``observe_rotor_commands``; ``preset`` =
     "residual-benchmark" (``QuadResidualBenchmark-v0``) applies the scenario of
     :mod:`quad_env.envs.presets`. See docs/ENVIRONMENTS.md.
     """

@@ -96,7 +96,8 @@ class QuadTrackingEnv(QuadEnvBase):
     ``inertia_scale``, ``drag_scale``, ``plant``, ``nominal``, ``sensor_noise``,
     ``action_delay``, ``reward_weights``, ``smoothness_scale``, ``safe_box``,
     ``divergence_limit``, ``obs_clip``, ``dynamics``, ``vehicle``, ``motor_tau``,
-    ``expert_motor_tau``, ``thrust_to_weight``, ``action_type``, ``rate_gain``; see docs/ENVIRONMENTS.md and
+    ``expert_motor_tau``, ``thrust_to_weight``, ``action_type``, ``rate_gain``,
+    ``observe_rotor_commands``; see docs/ENVIRONMENTS.md and
     :data:`quad_env.envs.core.KWARG_DOCS`.
     """
 
