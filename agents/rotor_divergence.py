@@ -37,6 +37,8 @@ from pathlib import Path
 
 import numpy as np
 
+from agents.stats import format_change
+
 ROOT = Path(__file__).resolve().parent.parent
 DATA = ROOT / "docs" / "data" / "rotor_divergence_study.json"
 EVALUATION = ROOT / "docs" / "data" / "rotor_benchmark_evaluation.json"  # (the report's: its episodes and seeds)
@@ -191,8 +193,9 @@ def markdown() -> str:
               f"{ov['expert_only_saved_by_every_seed']} of the expert's {ex['lost']} lost episodes are flown by "
               "every seed's residual.",
               _chance_sentence(ex["share"]),
-              f"On the same episodes the residual's tail RMSE changes by {_rel(rc['rmse'])} and its chattering by "
-              f"{_rel(rc['chattering'])} against the expert (two-level bootstrap over seeds and episodes).",
+              f"On the same episodes the residual's tail RMSE changes by {format_change(rc['rmse'])} and its "
+              f"chattering by {format_change(rc['chattering'])} against the expert (two-level bootstrap over seeds "
+              "and episodes).",
               *([_draws_sentence(d["draws"])] if "draws" in d else []),
               "", f"(`{d['command']}`; data: docs/data/{DATA.name}.)"]
     return "\n".join(lines) + "\n"
@@ -225,14 +228,6 @@ def _chance_sentence(rate: float) -> str:
             f"rate here ({100 * rate:.2f} %), would meet the target \"no more diverged episodes than the expert\" "
             f"on the report's {episodes} episodes and {runs} runs with probability {chance:.0%} (when the expert "
             f"loses none of its {episodes}, the residual must lose none of {runs}: probability {none:.0%}).")
-
-
-def _rel(r: dict, pairs: bool = True) -> str:
-    """A relative change of :func:`paired_changes`: mean [95 % interval] (and its number of pairs)."""
-    if r.get("mean") is None:
-        return "n/a"
-    text = f"{r['mean']:+.1%} [{r['ci95'][0]:+.1%}, {r['ci95'][1]:+.1%}]"
-    return f"{text} ({r['pairs']:,} pairs)" if pairs else text
 
 
 def paired_changes(rows: list, expert_rows: list, groups: list, n_models: int, keys=("rmse", "chattering")) -> dict:

@@ -14,6 +14,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from agents.stats import format_change
+
 ROOT = Path(__file__).resolve().parent.parent
 DATA = ROOT / "docs" / "data" / "rotor_benchmark_evaluation.json"
 FIGURE = ROOT / "docs" / "figures" / "rotor_learning_curves.png"
@@ -37,22 +39,22 @@ def verdicts(data: dict) -> list[tuple[str, str, str]]:
     r = rc.get("rmse", {})
     ok = r.get("mean") is not None and r["mean"] <= RMSE_TARGET and r["ci95"] and r["ci95"][1] <= RMSE_CI_UPPER
     out.append((f"tail RMSE vs expert <= {RMSE_TARGET:+.0%}, CI upper <= {RMSE_CI_UPPER:+.0%}",
-                _rel(r), "met" if ok else "not met"))
+                format_change(r), "met" if ok else "not met"))
     res_div, exp_div = pol["residual"]["diverged_share"], pol["expert"]["diverged_share"]
     out.append(("no more diverged episodes than the expert", f"{res_div:.1%} vs {exp_div:.1%}",
                 "met" if res_div <= exp_div else "not met"))
     c = rc.get("chattering", {})
-    out.append((f"chattering not worse by more than {CHATTERING_LIMIT:.0%}", _rel(c),
+    out.append((f"chattering not worse by more than {CHATTERING_LIMIT:.0%}", format_change(c),
                 "met" if c.get("mean") is not None and c["mean"] <= CHATTERING_LIMIT else "not met"))
     for name in ("lowpass", "geometric"):
         rr = ev.get("relative_change_to", {}).get(name, {}).get("rmse", {})
-        out.append((f"RMSE below the {name} baseline's (paired, episodes both fly)", _rel(rr),
+        out.append((f"RMSE below the {name} baseline's (paired, episodes both fly)", format_change(rr),
                     "met" if rr.get("mean") is not None and rr["mean"] < 0 else "not met"))
     tuned = data.get("tuned_geometric")
     if tuned is not None:
         beaten = tuned.get("mean") is not None and tuned["mean"] < 0  # (None: no episode both fly)
         out.append(("RMSE below the geometric baseline's with gains tuned on training seeds "
-                    "(scripts/rotor_geometric_tuning.py)", _rel(tuned), "met" if beaten else "not met"))
+                    "(scripts/rotor_geometric_tuning.py)", format_change(tuned), "met" if beaten else "not met"))
     for sweep in ("residual_sweep", "pure_sweep"):
         trials = data.get(sweep, [])
         steps = max((t.get("timesteps") or 0 for t in trials), default=0)
@@ -72,13 +74,6 @@ def _tuned_geometric() -> dict | None:
         return None
     ev = json.loads(GEOMETRIC.read_text()).get("evaluation")
     return None if ev is None else ev["relative_change_to"]["geometric"]["rmse"]
-
-
-def _rel(d: dict) -> str:
-    if not d or d.get("mean") is None:
-        return "n/a"
-    lo, hi = d["ci95"] or (None, None)
-    return f"{d['mean']:+.1%} [{lo:+.1%}, {hi:+.1%}] ({d.get('pairs', '?')} pairs)"
 
 
 def _stat(s: dict) -> str:
@@ -108,12 +103,13 @@ def markdown() -> str:
               "| against | tail RMSE | chattering | max error |", "|---|---|---|---|"]
     rows = [("expert", ev.get("relative_change", {}))] + list(ev.get("relative_change_to", {}).items())
     for name, rc in rows:
-        lines.append(f"| {name} | {_rel(rc.get('rmse'))} | {_rel(rc.get('chattering'))} | "
-                     f"{_rel(rc.get('max_error'))} |")
+        lines.append(f"| {name} | {format_change(rc.get('rmse'))} | {format_change(rc.get('chattering'))} | "
+                     f"{format_change(rc.get('max_error'))} |")
     lines += ["", "Per training seed (residual / expert − 1 of the tail RMSE):", "",
               "| seed | residual RMSE | relative change | diverged |", "|---|---|---|---|"]
     for row in ev.get("per_seed", []):
-        lines.append(f"| {row['seed']} | {_stat(row['residual']['rmse'])} | {_rel(row['relative_change']['rmse'])} "
+        change = format_change(row['relative_change']['rmse'])
+        lines.append(f"| {row['seed']} | {_stat(row['residual']['rmse'])} | {change} "
                      f"| {row['residual']['diverged_share']:.0%} |")
     lines += ["", _summary_sentence(ev)]
     lines += ["", "| target | measured | verdict |", "|---|---|---|"]

@@ -213,7 +213,7 @@ def _signal_percentiles(runs: list) -> dict:
 
 def markdown() -> str:
     """The block ``rotor-benchmark-shield`` (from :data:`DATA`)."""
-    from agents.rotor_divergence import _rel
+    from agents.stats import format_change
 
     d = json.loads(DATA.read_text())
     ex = d["expert"]
@@ -230,8 +230,8 @@ def markdown() -> str:
         lines.append(f"| {'no shield (the shipped residual)' if s['rule'] is None else s['name']} | "
                      f"{s['lost']} of {s['runs']:,} ({pct(s['lost'] / s['runs'])}) | "
                      f"{', '.join(str(k) for k in s['per_seed'])} | {pct(s['shield_on_share'])} | {vs} | "
-                     f"{_rel(s['relative_change']['rmse'], pairs=False)} | "
-                     f"{_rel(s['relative_change']['chattering'], pairs=False)} |")
+                     f"{format_change(s['relative_change']['rmse'], pairs=False)} | "
+                     f"{format_change(s['relative_change']['chattering'], pairs=False)} |")
     sig = d["signals"]
     names = {"tilt": "tilt [rad]", "rate": "roll/pitch rate [rad/s]", "rotor_speed": "rotor speed w/w_hover − 1"}
     lines += ["", "The signals over the unshielded residuals' steps (flown episodes), and in the last "

@@ -177,6 +177,16 @@ def paired_relative_change(treatment, baseline, *, groups=None, n_boot: int = N_
     return out
 
 
+def format_change(r: dict | None, pairs: bool = True) -> str:
+    """A relative change of :func:`paired_relative_change` as the docs write it: mean [95 %
+    interval] and, with ``pairs`` (where ``r`` counts them), its number of pairs, e.g.
+    ``-26.4% [-31.5%, -17.3%] (248 pairs)``; ``"n/a"`` where there is none."""
+    if not r or r.get("mean") is None:
+        return "n/a"
+    text = f"{r['mean']:+.1%} [{r['ci95'][0]:+.1%}, {r['ci95'][1]:+.1%}]"
+    return f"{text} ({r['pairs']:,} pairs)" if pairs and r.get("pairs") is not None else text
+
+
 def aggregate(rows: Sequence[dict], keys: Sequence[str], *, groups=None, n_boot: int = N_BOOT,
               seed: int = BOOTSTRAP_SEED, quantiles: Sequence[float] = (), iqm_ci: bool = True) -> dict:
     """``{key: describe([row[key] for row in rows])}`` for each key (missing/None values dropped)."""

@@ -70,3 +70,12 @@ def test_paired_relative_change():
     assert d["pairs"] == 3 and d["mean"] == pytest.approx(-0.25) and d["ci95"] == pytest.approx([-0.25, -0.25])
     with pytest.raises(ValueError):
         paired_relative_change([1.0], [1.0, 2.0])
+
+
+def test_format_change_writes_a_paired_change_as_the_docs_quote_it():
+    from agents.stats import format_change
+
+    r = {"mean": -0.2641, "ci95": [-0.315, -0.1729], "pairs": 4939}
+    assert format_change(r) == "-26.4% [-31.5%, -17.3%] (4,939 pairs)"
+    assert format_change(r, pairs=False) == "-26.4% [-31.5%, -17.3%]"
+    assert format_change({"mean": None}) == format_change(None) == "n/a"
