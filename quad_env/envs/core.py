@@ -297,11 +297,6 @@ class EnvParams:
         return base + OBS_ROTOR_SPEEDS + (OBS_ROTOR_COMMANDS if self.observe_rotor_commands else 0)
 
     @property
-    def obs_rotor_speeds(self) -> int:
-        """Index of the first of the four measured rotor speeds in the observation (rotors)."""
-        return OBS_SIZE_RESIDUAL if self.residual else OBS_SIZE_TRACKING
-
-    @property
     def obs_names(self) -> list:
         """Names of the observation entries, in order (:func:`obs_names`)."""
         return obs_names(self.residual, self.dynamics, self.observe_rotor_commands)

@@ -49,6 +49,8 @@ from quad_env.envs.core import (
     OBS_RATE,
     OBS_REF_ACCEL,
     OBS_REF_VELOCITY,
+    OBS_ROTOR_COMMANDS,
+    OBS_ROTOR_SPEEDS,
     OBS_SLIDING,
 )
 from quad_env.envs.noise import counter_uniform, inverse_normal_cdf
@@ -634,7 +636,7 @@ def _observe(data, reset, active, lo, hi):
                 rows[OBS_EXPERT + j, b] = _clip((lanes.expert_acc[j, b] - offset) / scale, clip)
     size = obs.shape[1]
     if cfg.rotors:  # the measured rotor speeds, w_i / w_hover - 1, after the other entries
-        first = size - (8 if cfg.observe_commands else 4)
+        first = size - OBS_ROTOR_SPEEDS - (OBS_ROTOR_COMMANDS if cfg.observe_commands else 0)
         inv_hover = 1.0 / cfg.rotor_hover
         for j in range(4):
             for b in range(*lane_range(lo, hi)):
