@@ -89,24 +89,33 @@ def machine_label(facts: dict) -> str:
 
 #: The shared peer script (crazyflow's closed loop), beside the repository.
 PEER_SCRIPT = Path(__file__).resolve().parent.parent.parent / "shared" / "bench" / "crazyflow_bench.py"
-#: Control steps of the peer's runs by N (about a second each).
-PEER_STEPS = {1: 2000, 64: 1000, 1024: 200, 4096: 100, 16384: 50}
+#: Control steps of each of the peer's timed runs by N: about a second each at its rates on
+#: the 2-core machine of docs/PERFORMANCE.md, as long as the closed loop's runs (:func:`measure`,
+#: ``target_seconds=1``), so that the two rates of a ratio are medians of runs of one length. (The
+#: shared script's own sizes, 100 steps at 4096 drones, time runs of a sixth of a second, which a
+#: moment of load on this shared machine decides.)
+PEER_STEPS = {1: 250_000, 64: 20_000, 1024: 2_500, 4096: 700, 16384: 160}
+#: Timed runs of the peer per call (their median is its rate), as many as the closed loop's.
+PEER_REPEATS = 5
+#: Rounds at each N of ``quadtrack bench --peer-python``: the closed loop, then the peer, in turn.
+PEER_ROUNDS = 3
 
 
 def peer_rate(python: str, n: int) -> float | None:
     """crazyflow's drone-steps/s at N = n by :data:`PEER_SCRIPT`, run in the interpreter
     ``python`` (where crazyflow is installed; this package installs nothing); None if it
-    cannot run there."""
+    cannot run there. The median of :data:`PEER_REPEATS` runs of :data:`PEER_STEPS` steps,
+    after the script's compiling run."""
     import re
     import subprocess
     import tempfile
 
     if not PEER_SCRIPT.exists():
         return None
-    steps = PEER_STEPS.get(n, max(20, 400_000 // max(n, 1)))
+    steps = PEER_STEPS.get(n, max(20, 2_500_000 // max(n, 1)))
     code = (f"import runpy, sys; sys.argv = ['crazyflow_bench']; "
             f"m = runpy.run_path({str(PEER_SCRIPT)!r}, run_name='peer'); "
-            f"print('RATE', m['run']({n}, {steps}))")
+            f"print('RATE', m['run']({n}, {steps}, reps={PEER_REPEATS}))")
     try:
         # in a temporary folder: crazyflow's MuJoCo writes a MUJOCO_LOG.TXT into its working directory
         out = subprocess.run([python, "-c", code], capture_output=True, text=True, timeout=900, check=True,
@@ -151,10 +160,16 @@ def readme_table() -> str:
     rows.append(("closed loop, " + " / ".join(str(n) for n in batch) + " drones",
                  " / ".join(rate(v) for v in batch.values()) + " drone-steps/s", target))
     if peer:
-        ratio = batch.get(4096, 0.0) / peer[4096] if peer.get(4096) else float("nan")
+        paired = {int(e["n"]): e for e in r["peer"]["batch"]}.get(4096, {})
+        if "ratio" in paired:  # the median of the rounds' paired ratios (run_benchmarks)
+            ratio = paired["ratio"]
+            how = f" (median of {len(paired['rounds'])} rounds in turn)"
+        else:  # one pair (a quick run, or the data of earlier runs)
+            ratio = batch.get(4096, 0.0) / peer[4096] if peer.get(4096) else float("nan")
+            how = ""
         rows.append((f"{r['peer']['name']}, same run, " + " / ".join(str(n) for n in peer) + " drones",
                      " / ".join(rate(v) for v in peer.values()) + " drone-steps/s",
-                     f"closed loop ≥ 2 × crazyflow at 4096: {ratio:.2f} ×, {verdict(ratio, 2.0)}"))
+                     f"closed loop ≥ 2 × crazyflow at 4096{how}: {ratio:.2f} ×, {verdict(ratio, 2.0)}"))
     elif "peer" in r:
         rows.append(("crazyflow, same run", r["peer"].get("error", "not measured"), "closed loop ≥ 2 × crazyflow"))
     for entry in r.get("implicit_batch", []):
@@ -175,9 +190,14 @@ def readme_table() -> str:
         # the run has it (earlier runs: the batch row's, measured minutes before)
         closed = {int(e["n"]): e["closed_loop_drone_steps_per_s"] for e in r["vector_env"]
                   if "closed_loop_drone_steps_per_s" in e}
+        paired = {int(e["n"]): e["ratio"] for e in r["vector_env"] if "ratio" in e}
         reference = closed.get(4096, batch.get(4096))
         share = vector.get(4096, 0.0) / reference if reference else float("nan")
         where = f" (runs alternating with the closed loop's, {rate(reference)})" if 4096 in closed else ""
+        if 4096 in paired:  # the median of the alternating runs' paired ratios (quad_env.envs.benchmark)
+            share = paired[4096]
+            where = (f" (median of the paired ratios of runs alternating with the closed loop's, "
+                     f"{rate(reference)})")
         rows.append(("vector env, " + " / ".join(str(n) for n in vector) + " drones",
                      " / ".join(rate(v) for v in vector.values()) + " drone-steps/s",
                      f"≥ 0.7 × closed loop at 4096{where}: {share:.2f} ×, {verdict(share, 0.7)}"))
@@ -458,7 +478,11 @@ def run_benchmarks(quick: bool = False, batch_sizes=DEFAULT_BATCH_SIZES,
     N giving the peer's drone-steps per second, or None where it did not run) is measured
     right after the closed loop at each batch size, so that the two figures of a ratio are
     taken within seconds of each other on a machine whose load changes by the minute; its
-    rates are under ``"peer_batch"``.
+    rates are under ``"peer_batch"``. With a peer (and not ``quick``) each batch size runs
+    :data:`PEER_ROUNDS` rounds of the two in turn: the batch's rate is the median of the
+    closed loop's rounds (``"rounds"``), the peer's the median of its own, and the entry's
+    ``"ratio"`` the median of the rounds' paired ratios (closed loop / peer), which a moment
+    of load that hits one round does not decide.
     """
     import numba
 
@@ -466,11 +490,22 @@ def run_benchmarks(quick: bool = False, batch_sizes=DEFAULT_BATCH_SIZES,
     single = drone_steps_per_second(1, target_seconds=target, repeats=repeats)
     single_recorded = drone_steps_per_second(1, record_every=1, target_seconds=target, repeats=repeats)
     batch, horizon, peer_batch = [], {}, []
+    rounds = PEER_ROUNDS if peer is not None and not quick else 1
     for n in batch_sizes:
-        rate, horizon[int(n)] = measure(int(n), target_seconds=target, repeats=repeats)
-        batch.append({"n": int(n), "drone_steps_per_s": rate})
+        ours, theirs = [], []
+        for _ in range(rounds):
+            rate, horizon[int(n)] = measure(int(n), target_seconds=target, repeats=repeats)
+            ours.append(rate)
+            if peer is not None:
+                theirs.append(peer(int(n)))
+        batch.append({"n": int(n), "drone_steps_per_s": statistics.median(ours),
+                      **({"rounds": ours} if rounds > 1 else {})})
         if peer is not None:
-            peer_batch.append({"n": int(n), "drone_steps_per_s": peer(int(n))})
+            entry = {"n": int(n), "drone_steps_per_s": None if None in theirs else statistics.median(theirs)}
+            if rounds > 1 and None not in theirs:
+                entry["rounds"] = theirs
+                entry["ratio"] = statistics.median(a / b for a, b in zip(ours, theirs))
+            peer_batch.append(entry)
     implicit = [{"n": int(n), "drone_steps_per_s": measure(int(n), repeats=repeats, discretization="implicit",
                                                             steps=horizon.get(int(n)), target_seconds=target)[0]}
                 for n in IMPLICIT_BATCH_SIZES]

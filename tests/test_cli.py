@@ -298,6 +298,52 @@ def test_bench_measures_the_peer_right_after_the_closed_loop_at_each_size(monkey
     assert "peer_batch" not in bench.run_benchmarks(quick=True, batch_sizes=(64,), rotor_batch_sizes=())
 
 
+def test_bench_alternates_rounds_with_the_peer_and_judges_the_median_paired_ratio(capsys, monkeypatch, tmp_path):
+    """A full run with a peer measures the closed loop and the peer in turn, PEER_ROUNDS times
+    at each N; the batch's rate is the median of its rounds, the verdict the median of the
+    rounds' paired ratios, not the ratio of the two medians (a round slowed by load hits both
+    of its figures)."""
+    import quad_env.benchmark as bench
+    import quad_env.docblocks
+
+    order = []
+    ours = iter([4.0e6, 6.0e6, 5.0e6])  # closed loop, round by round at 4096
+    theirs = iter([2.0e6, 2.4e6, 3.2e6])  # the peer right after each
+    monkeypatch.setattr(bench, "drone_steps_per_second", lambda n, **kw: 1.0)
+    monkeypatch.setattr(bench, "peak_memory_mb", lambda: 1.0)
+
+    def fake_measure(n, **kw):
+        if kw.get("discretization") == "implicit":
+            return 1.0, 10
+        order.append("closed loop")
+        return next(ours), 10
+
+    monkeypatch.setattr(bench, "measure", fake_measure)
+    out = bench.run_benchmarks(quick=False, batch_sizes=(4096,), rotor_batch_sizes=(),
+                               peer=lambda n: order.append("peer") or next(theirs))
+    assert bench.PEER_ROUNDS == 3 and order == ["closed loop", "peer"] * 3
+    assert out["batch"] == [{"n": 4096, "drone_steps_per_s": 5.0e6, "rounds": [4.0e6, 6.0e6, 5.0e6]}]
+    (entry,) = out["peer_batch"]
+    assert entry["drone_steps_per_s"] == 2.4e6 and entry["rounds"] == [2.0e6, 2.4e6, 3.2e6]
+    assert entry["ratio"] == pytest.approx(2.0)  # median of 2.0, 2.5, 1.5625; 5 M / 2.4 M would say 2.08
+    # the README's verdict is the paired median
+    data = {"single_drone_steps_per_s": 3.0e5, "batch": out["batch"], "peak_memory_mb": 1.0,
+            "peer": {"name": "crazyflow, test", "batch": out["peer_batch"]}}
+    (tmp_path / "docs" / "data").mkdir(parents=True)
+    (tmp_path / "docs" / "data" / "bench.json").write_text(json.dumps(data))
+    monkeypatch.setattr(quad_env.docblocks, "ROOT", tmp_path)
+    assert "at 4096 (median of 3 rounds in turn): 2.00 ×, met" in bench.readme_table()
+    entry["ratio"] = 1.9
+    (tmp_path / "docs" / "data" / "bench.json").write_text(json.dumps(data))
+    assert "at 4096 (median of 3 rounds in turn): 1.90 ×, **not met**" in bench.readme_table()
+    from quad_env.commands.bench import format_table
+    assert "closed loop / crazyflow, 4096, 3 rounds" in format_table({**data, "quick": False})
+    # a round where the peer did not run: no rate and no ratio (the command says it did not run)
+    ours, theirs = iter([1.0, 1.0, 1.0]), iter([2.0, None, 2.0])
+    out = bench.run_benchmarks(quick=False, batch_sizes=(64,), rotor_batch_sizes=(), peer=lambda n: next(theirs))
+    assert out["peer_batch"] == [{"n": 64, "drone_steps_per_s": None}]
+
+
 def test_benchmark_functions_measure_something():
     from quad_env.benchmark import drone_steps_per_second, initial_states, peak_memory_mb
 

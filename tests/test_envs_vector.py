@@ -251,27 +251,31 @@ def test_env_benchmark_returns_the_documented_fields(monkeypatch):
     assert benchmark._single_env_rate(50, 1) > 0 and benchmark._vector_rate(8, 3, 1) > 0  # they run
     monkeypatch.setattr(benchmark, "_single_env_rate", lambda steps, repeats: 5.0e4)
     monkeypatch.setattr(benchmark, "_vector_rate", lambda n, steps, repeats, **kw: 1.0e6 + n)
-    monkeypatch.setattr(benchmark, "_interleaved_rates", lambda n, steps, repeats, target: (1.0e6 + n, 3.0e6 + n))
+    monkeypatch.setattr(benchmark, "_interleaved_rates",
+                        lambda n, steps, repeats, target: (1.0e6 + n, 3.0e6 + n, 0.3 + n))
     out = benchmark.run_env_benchmarks(quick=True)
     assert out["env_steps_per_s"] == 5.0e4
     assert [e["n"] for e in out["vector_env"]] == [64, 1024, 4096]
     assert out["vector_env"][2]["drone_steps_per_s"] == 1.0e6 + 4096
     assert out["vector_env"][2]["closed_loop_drone_steps_per_s"] == 3.0e6 + 4096
+    assert out["vector_env"][2]["ratio"] == 0.3 + 4096
     assert out["residual_benchmark_drone_steps_per_s"] > 0
 
 
 def test_the_env_benchmark_alternates_vector_env_and_closed_loop_runs(monkeypatch):
     """The vector env's runs and the closed loop's alternate, so their ratio (issue 13) is taken
-    in the same minute: after one calibration run of the closed loop, each of the vector env's
-    runs is followed by one of the closed loop over the calibrated horizon."""
+    in the same minute: after one calibration run of each, each of the vector env's runs is
+    followed by one of the closed loop over the calibrated horizon; the ratio is the median of
+    the rounds' paired ratios."""
     import quad_env.benchmark
     from quad_env.envs import benchmark
 
     order = []
+    closed_rates = iter([9.9e6, 2.0e6, 1.0e6, 4.0e6])  # calibration, then the three rounds
 
     def fake_measure(n, *, steps=None, **kw):
         order.append(("closed", n, steps))
-        return 2.0e6, 77
+        return next(closed_rates), 77
 
     step = QuadTrackingResidualVectorEnv.step
 
@@ -281,12 +285,27 @@ def test_the_env_benchmark_alternates_vector_env_and_closed_loop_runs(monkeypatc
 
     monkeypatch.setattr(quad_env.benchmark, "measure", fake_measure)
     monkeypatch.setattr(QuadTrackingResidualVectorEnv, "step", counted_step)
-    vector, closed = benchmark._interleaved_rates(8, 2, 3, 0.1)
-    assert vector > 0 and closed == 2.0e6
-    runs = [o for o in order if o != ("vector", 8)]
+    timed = iter([1.0e6, 3.0e6, 1.0e6, 2.0e6])  # the vector env's calibration run, then its rounds
+    monkeypatch.setattr(benchmark, "_timed_vector_run", lambda envs, actions, steps, seed: (
+        order.append(("vector run", steps)), next(timed))[1])
+    vector, closed, ratio = benchmark._interleaved_rates(8, 2, 3, 1e-5)
+    assert vector == 2.0e6 and closed == 2.0e6
+    assert ratio == pytest.approx(1.0)  # median of 3/2, 1/1, 2/4 (the medians' ratio would say 1 too)
     assert order[0] == ("vector", 8) and order[1] == ("closed", 8, None)  # warm-up step, calibration
-    assert order[2:] == [("vector", 8), ("vector", 8), ("closed", 8, 77)] * 3
-    assert len(runs) == 4
+    assert order[2] == ("vector run", 2)  # the vector env's calibration, at the given steps
+    # 1e-5 s at 1e6 drone-steps/s is a step and a bit: the given 2 steps are the least
+    assert order[3:] == [("vector run", 2), ("closed", 8, 77)] * 3
+    # runs of about target seconds, at most one episode (10 s at 100 Hz: 999 steps)
+    order.clear()
+    closed_rates = iter([1.0] * 4)
+    timed = iter([8.0e3, 1.0, 1.0, 1.0])  # 8e3 drone-steps/s = 1e3 steps/s of 8 drones
+    benchmark._interleaved_rates(8, 2, 3, 0.5)
+    assert [o[1] for o in order if o[0] == "vector run"] == [2, 500, 500, 500]
+    order.clear()
+    closed_rates = iter([1.0] * 4)
+    timed = iter([8.0e3, 1.0, 1.0, 1.0])
+    benchmark._interleaved_rates(8, 2, 3, 5.0)
+    assert [o[1] for o in order if o[0] == "vector run"] == [2, 999, 999, 999]
 
 
 def test_the_readme_table_judges_the_vector_env_against_the_closed_loop_of_its_alternating_runs(
@@ -305,6 +324,11 @@ def test_the_readme_table_judges_the_vector_env_against_the_closed_loop_of_its_a
     monkeypatch.setattr(quad_env.docblocks, "ROOT", tmp_path)
     table = quad_env.benchmark.readme_table()
     assert "alternating with the closed loop's, 4.00 M): 0.75 ×, met" in table  # 3 M / 4 M, not 3 M / 5 M
+    run["vector_env"][0]["ratio"] = 0.69  # the median of the paired ratios, where the run has it
+    saved.write_text(json.dumps(run))
+    assert ("median of the paired ratios of runs alternating with the closed loop's, 4.00 M): 0.69 ×, "
+            "**not met**") in quad_env.benchmark.readme_table()
+    del run["vector_env"][0]["ratio"]
     del run["vector_env"][0]["closed_loop_drone_steps_per_s"]  # a run before the key: the batch row's
     saved.write_text(json.dumps(run))
     assert "at 4096: 0.60 ×, **not met**" in quad_env.benchmark.readme_table()

@@ -59,6 +59,9 @@ def format_table(results: dict) -> str:
                      _rate(entry["drone_steps_per_s"]) + " drone-steps/s"))
     for entry in results.get("peer", {}).get("batch", []):
         rows.append((f"crazyflow, batch of {entry['n']} drones", _rate(entry["drone_steps_per_s"]) + " drone-steps/s"))
+        if "ratio" in entry:  # the median of the rounds' paired ratios (quad_env.benchmark.run_benchmarks)
+            rows.append((f"  closed loop / crazyflow, {entry['n']}, {len(entry['rounds'])} rounds",
+                         f"{entry['ratio']:.2f} x"))
     if "env_steps_per_s" in results:
         rows.append(("gymnasium env (one drone)", _rate(results["env_steps_per_s"]) + " steps/s"))
     for entry in results.get("vector_env", []):

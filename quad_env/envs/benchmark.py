@@ -9,11 +9,13 @@
 * ``vector_env``: for N = 64, 1024 and 4096 drones, ``gym.make_vec(...,
   vectorization_mode="vector_entry_point")`` of the same id, drone-steps per second
   (N x steps / wall time) from a fresh reset over the first episode steps (the
-  transient, where ARPTNSMC works hardest, included). Its runs alternate with runs of the
-  closed loop of ``quadtrack bench`` at the same N (:func:`quad_env.benchmark.measure`'s
-  horizon), whose median is the entry's ``closed_loop_drone_steps_per_s``: the two figures
-  of the ratio that issue 13 judges are taken in the same minute, on a machine whose load
-  changes by the minute (the README's table divides by it);
+  transient, where ARPTNSMC works hardest, included), each run about a second long (at most
+  one episode). Its runs alternate with runs of the closed loop of ``quadtrack bench`` at the
+  same N (:func:`quad_env.benchmark.measure`'s horizon, about a second too), whose median is
+  the entry's ``closed_loop_drone_steps_per_s``; ``ratio`` is the median of the paired
+  ratios of the alternating runs (vector env / closed loop), the figure that issue 13 judges
+  and the README's table shows: its two runs are taken within seconds of each other, on a
+  machine whose load changes by the minute;
 * ``residual_benchmark_drone_steps_per_s``: the same with 4096 drones of
   ``preset="residual-benchmark"`` (sensor noise, random disturbances, plant mismatch).
 
@@ -86,21 +88,27 @@ def _vector_rate(n: int, steps: int, repeats: int, **kwargs) -> float:
     return statistics.median(rates)
 
 
-def _interleaved_rates(n: int, steps: int, repeats: int, target_seconds: float) -> tuple[float, float]:
-    """(vector env, closed loop) median drone-steps per second at N = n, their runs alternating:
-    ``steps`` vector env steps from a reset (as :func:`_vector_rate`), then one closed-loop run
-    of :func:`quad_env.benchmark.measure` (the horizon of a first, untimed run's calibration,
-    about ``target_seconds``), ``repeats`` times."""
+def _interleaved_rates(n: int, steps: int, repeats: int, target_seconds: float) -> tuple[float, float, float]:
+    """(vector env, closed loop, paired ratio) drone-steps per second at N = n, their runs
+    alternating: a run of the vector env from a reset (as :func:`_vector_rate`), then one
+    closed-loop run of :func:`quad_env.benchmark.measure`, ``repeats`` times. Each run is
+    about ``target_seconds`` long: the closed loop's horizon and the vector env's steps (at
+    least ``steps``, at most one episode) are calibrated by a first, untimed run of each. The
+    rates are the medians of the runs; the ratio is the median of the rounds' paired ratios
+    (vector env / closed loop)."""
     from quad_env.benchmark import measure
 
     envs, actions = _vector_env(n)
     horizon = measure(n, target_seconds=target_seconds, repeats=1)[1]  # (compiles or loads; calibrates)
+    probe = _timed_vector_run(envs, actions, steps, 0)
+    steps = int(np.clip(round(target_seconds * probe / n), steps, max(steps, envs.unwrapped.params.horizon - 1)))
     vector, closed = [], []
     for r in range(repeats):
         vector.append(_timed_vector_run(envs, actions, steps, r))
         closed.append(measure(n, steps=horizon, repeats=1)[0])
     envs.close()
-    return statistics.median(vector), statistics.median(closed)
+    ratio = statistics.median(v / c for v, c in zip(vector, closed))
+    return statistics.median(vector), statistics.median(closed), ratio
 
 
 def run_env_benchmarks(quick: bool = False) -> dict:
@@ -110,7 +118,8 @@ def run_env_benchmarks(quick: bool = False) -> dict:
     -------
     dict
         ``{"env_steps_per_s": x, "vector_env": [{"n": 64, "drone_steps_per_s": x,
-        "steps_per_s": x, "closed_loop_drone_steps_per_s": x}, {"n": 1024, ...}, {"n": 4096, ...}],
+        "steps_per_s": x, "closed_loop_drone_steps_per_s": x, "ratio": x}, {"n": 1024, ...},
+        {"n": 4096, ...}],
         "residual_benchmark_drone_steps_per_s": x}`` (rates in steps or drone-steps per second).
     """
     single_steps, repeats = (2000, 3) if quick else (10000, 5)
@@ -118,9 +127,9 @@ def run_env_benchmarks(quick: bool = False) -> dict:
     entries = []
     for n in (64, 1024, 4096):
         steps = max(20, (20000 if quick else 200000) // n)
-        rate, closed = _interleaved_rates(n, steps, repeats, 0.25 if quick else 1.0)
+        rate, closed, ratio = _interleaved_rates(n, steps, repeats, 0.25 if quick else 1.0)
         entries.append({"n": n, "drone_steps_per_s": rate, "steps_per_s": rate / n,
-                        "closed_loop_drone_steps_per_s": closed})
+                        "closed_loop_drone_steps_per_s": closed, "ratio": ratio})
     out["vector_env"] = entries
     steps = 20 if quick else 50
     out["residual_benchmark_drone_steps_per_s"] = _vector_rate(4096, steps, repeats, preset="residual-benchmark")
