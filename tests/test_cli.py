@@ -273,6 +273,8 @@ def test_bench_measures_the_peer_in_the_same_run_and_the_readme_table_judges_it(
     monkeypatch.setattr(quad_env.benchmark, "peer_rate", lambda python, n: None)
     rc, out, _ = run_cli(capsys, "bench", "--quick", "--json", "--peer-python", sys.executable)
     assert rc == 0 and "did not run" in json.loads(out)["peer"]["error"]
+    rc, out, _ = run_cli(capsys, "bench", "--quick", "--peer-python", sys.executable)
+    assert rc == 0 and "crazyflow did not run in" in out  # the table says so too
     rc, _, err = run_cli(capsys, "bench", "--quick", "--peer-python", str(tmp_path / "no-python"))
     assert rc == 2 and "--peer-python" in err and "Traceback" not in err
 

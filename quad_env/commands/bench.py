@@ -79,6 +79,8 @@ def format_table(results: dict) -> str:
         rows.append(("machine", machine_label(results)))
     width = max(len(k) for k, _ in rows)
     lines += [f"  {k:<{width}}  {v:>26}" for k, v in rows]
+    if "error" in results.get("peer", {}):  # --peer-python given, crazyflow not measured: say why
+        lines.append(f"  {results['peer']['error']}")
     return "\n".join(lines)
 
 
