@@ -101,6 +101,13 @@ PEER_REPEATS = 5
 PEER_ROUNDS = 3
 
 
+def paired_ratio(numerators, denominators) -> float:
+    """The median of the paired ratios a_i / b_i of runs taken in turn (one round each): a
+    moment of load that slows one round hits both figures of its pair, and decides neither
+    the median nor a rate (the ratio of the two medians would pair figures of different rounds)."""
+    return statistics.median(a / b for a, b in zip(numerators, denominators, strict=True))
+
+
 def peer_rate(python: str, n: int) -> float | None:
     """crazyflow's drone-steps/s at N = n by :data:`PEER_SCRIPT`, run in the interpreter
     ``python`` (where crazyflow is installed; this package installs nothing); None if it
@@ -192,12 +199,13 @@ def readme_table() -> str:
                   if "closed_loop_drone_steps_per_s" in e}
         paired = {int(e["n"]): e["ratio"] for e in r["vector_env"] if "ratio" in e}
         reference = closed.get(4096, batch.get(4096))
-        share = vector.get(4096, 0.0) / reference if reference else float("nan")
-        where = f" (runs alternating with the closed loop's, {rate(reference)})" if 4096 in closed else ""
         if 4096 in paired:  # the median of the alternating runs' paired ratios (quad_env.envs.benchmark)
             share = paired[4096]
             where = (f" (median of the paired ratios of runs alternating with the closed loop's, "
                      f"{rate(reference)})")
+        else:  # runs saved before that key: the ratio of the medians, or of the batch row
+            share = vector.get(4096, 0.0) / reference if reference else float("nan")
+            where = f" (runs alternating with the closed loop's, {rate(reference)})" if 4096 in closed else ""
         rows.append(("vector env, " + " / ".join(str(n) for n in vector) + " drones",
                      " / ".join(rate(v) for v in vector.values()) + " drone-steps/s",
                      f"≥ 0.7 × closed loop at 4096{where}: {share:.2f} ×, {verdict(share, 0.7)}"))
@@ -493,8 +501,9 @@ def run_benchmarks(quick: bool = False, batch_sizes=DEFAULT_BATCH_SIZES,
     rounds = PEER_ROUNDS if peer is not None and not quick else 1
     for n in batch_sizes:
         ours, theirs = [], []
-        for _ in range(rounds):
-            rate, horizon[int(n)] = measure(int(n), target_seconds=target, repeats=repeats)
+        for _ in range(rounds):  # (the first round calibrates the horizon, the others run it too)
+            rate, horizon[int(n)] = measure(int(n), target_seconds=target, repeats=repeats,
+                                            steps=horizon.get(int(n)))
             ours.append(rate)
             if peer is not None:
                 theirs.append(peer(int(n)))
@@ -504,7 +513,7 @@ def run_benchmarks(quick: bool = False, batch_sizes=DEFAULT_BATCH_SIZES,
             entry = {"n": int(n), "drone_steps_per_s": None if None in theirs else statistics.median(theirs)}
             if rounds > 1 and None not in theirs:
                 entry["rounds"] = theirs
-                entry["ratio"] = statistics.median(a / b for a, b in zip(ours, theirs))
+                entry["ratio"] = paired_ratio(ours, theirs)
             peer_batch.append(entry)
     implicit = [{"n": int(n), "drone_steps_per_s": measure(int(n), repeats=repeats, discretization="implicit",
                                                             steps=horizon.get(int(n)), target_seconds=target)[0]}

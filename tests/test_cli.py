@@ -308,7 +308,7 @@ def test_bench_alternates_rounds_with_the_peer_and_judges_the_median_paired_rati
     import quad_env.benchmark as bench
     import quad_env.docblocks
 
-    order = []
+    order, horizons = [], []
     ours = iter([4.0e6, 6.0e6, 5.0e6])  # closed loop, round by round at 4096
     theirs = iter([2.0e6, 2.4e6, 3.2e6])  # the peer right after each
     monkeypatch.setattr(bench, "drone_steps_per_second", lambda n, **kw: 1.0)
@@ -318,12 +318,14 @@ def test_bench_alternates_rounds_with_the_peer_and_judges_the_median_paired_rati
         if kw.get("discretization") == "implicit":
             return 1.0, 10
         order.append("closed loop")
+        horizons.append(kw.get("steps"))
         return next(ours), 10
 
     monkeypatch.setattr(bench, "measure", fake_measure)
     out = bench.run_benchmarks(quick=False, batch_sizes=(4096,), rotor_batch_sizes=(),
                                peer=lambda n: order.append("peer") or next(theirs))
     assert bench.PEER_ROUNDS == 3 and order == ["closed loop", "peer"] * 3
+    assert horizons == [None, 10, 10]  # the first round calibrates the horizon, the others run it
     assert out["batch"] == [{"n": 4096, "drone_steps_per_s": 5.0e6, "rounds": [4.0e6, 6.0e6, 5.0e6]}]
     (entry,) = out["peer_batch"]
     assert entry["drone_steps_per_s"] == 2.4e6 and entry["rounds"] == [2.0e6, 2.4e6, 3.2e6]

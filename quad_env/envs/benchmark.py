@@ -96,7 +96,7 @@ def _interleaved_rates(n: int, steps: int, repeats: int, target_seconds: float) 
     least ``steps``, at most one episode) are calibrated by a first, untimed run of each. The
     rates are the medians of the runs; the ratio is the median of the rounds' paired ratios
     (vector env / closed loop)."""
-    from quad_env.benchmark import measure
+    from quad_env.benchmark import measure, paired_ratio
 
     envs, actions = _vector_env(n)
     horizon = measure(n, target_seconds=target_seconds, repeats=1)[1]  # (compiles or loads; calibrates)
@@ -107,8 +107,7 @@ def _interleaved_rates(n: int, steps: int, repeats: int, target_seconds: float) 
         vector.append(_timed_vector_run(envs, actions, steps, r))
         closed.append(measure(n, steps=horizon, repeats=1)[0])
     envs.close()
-    ratio = statistics.median(v / c for v, c in zip(vector, closed))
-    return statistics.median(vector), statistics.median(closed), ratio
+    return statistics.median(vector), statistics.median(closed), paired_ratio(vector, closed)
 
 
 def run_env_benchmarks(quick: bool = False) -> dict:
