@@ -13,8 +13,9 @@ Open points decided here (docs/PAPER_NOTES.md)
   chi_1's four sets evenly on [0, 1] (centers 0, 1/3, 2/3, 1, width 0.15) and chi_2's
   three evenly on [0, 5] (centers 0, 2.5, 5, width 1), the ranges |s| and |s'| take in
   the paper's experiments; they are fields of :class:`FuzzyGainConfig`. Evenly spaced
-  sets of one width are computed with two exponentials per input (exactly the same
-  Gaussians, factored); other layouts take the general path.
+  sets of one width are computed with one exponential per input: the same Gaussians,
+  factored, with the factor common to all sets of the input left out, since the weighted
+  average cancels it (:class:`UniformSets`); other layouts take the general path.
 * For inputs beyond the universe every Gaussian weight underflows (0/0). The memberships
   are evaluated on the inputs clipped to the universe ``[0, chi1_max]``,
   ``[0, chi2_max]``; the rule consequents use the raw inputs, so varrho keeps growing
@@ -56,9 +57,14 @@ PAPER_RULE_BASE_2 = (
 
 class UniformSets(NamedTuple):
     """Gaussian sets with evenly spaced centres o_0 + i D and one width, factored:
-    ``M_i = exp(k d^2) exp(-2 k i D d) exp(k i^2 D^2)`` with d = chi - o_0, two exponentials per
-    input instead of one per set (the same Gaussians; used when the factored exponentials
-    cannot overflow on the universe)."""
+    ``M_i = exp(k d^2) exp(-2 k i D d) exp(k i^2 D^2)`` with d = chi - o_0 (used when the
+    factored exponentials cannot overflow or underflow on the universe).
+
+    The first factor, exp(k d^2), is the same for every set of the input, so the weighted
+    average varrho = sum w sigma / sum w (w_ij = M_i(chi_1) M_j(chi_2)) cancels it: the kernel
+    computes M_i / exp(k d^2) = r^i exp(k i^2 D^2), r = exp(-2 k D d), one exponential per input
+    instead of one per set. (Until 2026-12-23 it computed the factor too, two exponentials per
+    input; varrho moved by at most 7 ulp, closer to the exact value: tests/test_fuzzy.py.)"""
 
     origin: float           #: o_0, the first centre
     k: float                #: -1 / (2 o2^2)
@@ -206,7 +212,11 @@ def _rule_sums(m1_pl, m1_pm, m1_ps, m1_az, m2_pl, m2_pm, m2_ps, rules1, rules2, 
 
 
 def memberships(sets, c):
-    """Membership degrees of the clipped input c in ``sets`` (in table order), by the sets' class."""
+    """Membership degrees of the clipped input c in ``sets`` (in table order), by the sets' class,
+    up to a positive factor common to all of them (which the weighted average (wtaver) cancels):
+    for :class:`UniformSets` the first set's Gaussian exp(k d^2) is left out, so their degrees
+    cost one exponential (``exp(-2 k D d)``, whose powers times the constant scales give the
+    ratios M_i / M_0); :class:`GaussianSets` give the degrees themselves."""
 
 
 @overload(memberships, jit_options={"cache": True, "nogil": True, "error_model": "numpy"})
@@ -214,18 +224,14 @@ def _memberships(sets, c):
     cls = getattr(sets, "instance_class", None)
     if cls is UniformSets and len(sets.types[3]) == 3:
         def uniform4(sets, c):
-            d = c - sets.origin
-            first = fast_exp(sets.k * d * d)
-            r = fast_exp(sets.step_factor * d)
-            return (first, first * r * sets.scales[0], first * r * r * sets.scales[1],
-                    first * r * r * r * sets.scales[2])
+            r = fast_exp(sets.step_factor * (c - sets.origin))
+            r2 = r * r
+            return 1.0, r * sets.scales[0], r2 * sets.scales[1], r2 * r * sets.scales[2]
         return uniform4
     if cls is UniformSets and len(sets.types[3]) == 2:
         def uniform3(sets, c):
-            d = c - sets.origin
-            first = fast_exp(sets.k * d * d)
-            r = fast_exp(sets.step_factor * d)
-            return first, first * r * sets.scales[0], first * r * r * sets.scales[1]
+            r = fast_exp(sets.step_factor * (c - sets.origin))
+            return 1.0, r * sets.scales[0], r * r * sets.scales[1]
         return uniform3
     if cls is GaussianSets and len(sets.types[0]) == 4:
         def gauss4(sets, c):
@@ -245,9 +251,10 @@ def fuzzy_gain_scalar(xi, xi_dot, table):
     """varrho(chi_1 = |xi|, chi_2 = |xi'|) of the TSFLS, for one channel (``table``: FuzzyTable).
 
     The product weights w_ij = M_i(chi_1) M_j(chi_2) make the wtaver denominator separable,
-    sum_ij w_ij = (sum_i M_i)(sum_j M_j). Written without data-dependent branches (the
-    consequents of the rule base in force are selected per lane, then summed once) so that
-    a loop over drones vectorises.
+    sum_ij w_ij = (sum_i M_i)(sum_j M_j). The memberships may carry a factor common to the
+    sets of their input (:func:`memberships`), which the ratio cancels. Written without
+    data-dependent branches (the consequents of the rule base in force are selected per lane,
+    then summed once) so that a loop over drones vectorises.
     """
     chi1 = abs(xi)
     chi2 = abs(xi_dot)
@@ -256,7 +263,8 @@ def fuzzy_gain_scalar(xi, xi_dot, table):
     first = xi * xi_dot >= 0.0
     num_a, num_b = _rule_sums(m1_pl, m1_pm, m1_ps, m1_az, m2_pl, m2_pm, m2_ps, table.rules1, table.rules2, first)
     den = (m1_pl + m1_pm + m1_ps + m1_az) * (m2_pl + m2_pm + m2_ps)
-    # every weight underflowed (memberships too narrow for the input): equal weights
+    # every weight underflowed (memberships too narrow for the input): equal weights (only
+    # GaussianSets can: the first degree of UniformSets is 1)
     fallback = den < 1e-300
     mean_a = table.mean1[0] if first else table.mean2[0]
     mean_b = table.mean1[1] if first else table.mean2[1]

@@ -114,3 +114,52 @@ def test_gain_refuses_non_finite_input():
 def test_config_refuses_bad_fields(kwargs):
     with pytest.raises(ValueError):
         FuzzyGainConfig(**kwargs)
+
+
+def _extended_gain(xi, xd, config):
+    """varrho of (13) and the wtaver in numpy's long double (80-bit on x86: 11 more bits)."""
+    ld = np.longdouble
+    c1 = np.clip(np.abs(xi), 0, config.chi1_max).astype(ld)[:, None]
+    c2 = np.clip(np.abs(xd), 0, config.chi2_max).astype(ld)[:, None]
+    m1 = np.exp(-(c1 - np.array(config.chi1_centers, ld)) ** 2 / (2 * np.array(config.chi1_widths, ld) ** 2))
+    m2 = np.exp(-(c2 - np.array(config.chi2_centers, ld)) ** 2 / (2 * np.array(config.chi2_widths, ld) ** 2))
+    first = np.asarray(xi) * np.asarray(xd) >= 0
+    a1, a2 = np.abs(xi).astype(ld), np.abs(xd).astype(ld)
+    num = np.zeros(len(xi), ld)
+    den = np.zeros(len(xi), ld)
+    index1, index2 = {"AZ": 0, "PS": 1, "PM": 2, "PL": 3}, {"PS": 0, "PM": 1, "PL": 2}
+    for q, (i, j) in enumerate(RULES):
+        w = m1[:, index1[i]] * m2[:, index2[j]]
+        a = np.where(first, BASE_1[q][0], BASE_2[q][0])
+        b = np.where(first, BASE_1[q][1], BASE_2[q][1])
+        num += w * (a * a1 + b * a2)
+        den += w
+    return num / den
+
+
+@pytest.mark.skipif(np.finfo(np.longdouble).nmant < 60, reason="needs an extended long double (x86)")
+def test_factored_memberships_are_accurate():
+    # the evenly spaced sets (UniformSets) leave out the factor common to an input's sets, which
+    # the weighted average cancels: varrho stays within a few ulp of the exact value, as the
+    # general path (GaussianSets, one exponential per set) does with the same Gaussians
+    from controllers.fuzzy import GaussianSets, UniformSets, _map_fuzzy
+
+    table = CONFIG.table()
+    assert isinstance(table.chi1_sets, UniformSets) and isinstance(table.chi2_sets, UniformSets)
+    # the same Gaussians on the general path
+    general = table._replace(
+        chi1_sets=GaussianSets(CONFIG.chi1_centers, tuple(-0.5 / w ** 2 for w in CONFIG.chi1_widths)),
+        chi2_sets=GaussianSets(CONFIG.chi2_centers, tuple(-0.5 / w ** 2 for w in CONFIG.chi2_widths)))
+    rng = np.random.default_rng(7)
+    xi = np.concatenate([rng.uniform(-1.5, 1.5, 20000), rng.normal(0, 1e-3, 5000), rng.uniform(-50, 50, 5000)])
+    xd = np.concatenate([rng.uniform(-7, 7, 20000), rng.normal(0, 1e-2, 5000), rng.uniform(-80, 80, 5000)])
+    exact = _extended_gain(xi, xd, CONFIG)
+    got = fuzzy_gain(xi, xd)
+    ulps = np.abs((got - exact) / np.spacing(np.abs(got)).astype(np.longdouble)).astype(float)
+    assert ulps.max() <= 12.0 and ulps.mean() <= 1.5, (ulps.max(), ulps.mean())
+    # and the factored path agrees with the general one to the same few ulp
+    other = np.empty_like(xi)
+    _map_fuzzy(xi, xd, general, other)
+    assert np.allclose(got, other, rtol=2e-15, atol=0)
+    ulps_general = np.abs((other - exact) / np.spacing(np.abs(other)).astype(np.longdouble)).astype(float)
+    assert ulps_general.max() <= 12.0 and ulps_general.mean() <= 1.5
