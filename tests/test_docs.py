@@ -98,6 +98,14 @@ def test_the_env_cost_verdict_follows_the_numbers(kernel_shares, word):
     assert f"{kernel_shares[-1]:.2f} in the benchmark's configuration (2 threads, 4096 drones): {word} the 0.7" in text
 
 
+def test_the_env_cost_verdict_names_one_share_when_the_rows_agree():
+    from quad_env.benchmark import env_cost_verdict
+
+    rows = [{"threads": t, "n": n, "closed_loop": 1e6, "env_kernel": 0.681e6} for t, n in [(1, 128), (2, 4096)]]
+    text = env_cost_verdict(rows)
+    assert "reaches 0.68 of the closed loop's rate, 0.68 in the benchmark's" in text and "0.68-0.68" not in text
+
+
 def test_the_env_phase_table_lists_every_phase_and_the_closed_loop():
     from quad_env.benchmark import ENV_PHASES, env_phase_table
 
