@@ -44,7 +44,7 @@ from numba.extending import overload
 
 from quad_env.lanes import lane, lane_range
 from quad_env.params import PAPER_PARAMS, PlantParams, QuadrotorParams
-from quad_env.plant import PlantSpec, SharedDisturbance, disturbance_stage, register_plant, rk4_work, stage_value
+from quad_env.plant import PlantSpec, SharedDisturbance, disturbance_stage, register_plant, rk4_work
 from quad_env.plant import rk4_step as rk4_lanes
 from quad_env.vecmath import cos_product, cos_product_lanes
 
@@ -229,48 +229,70 @@ def _derivative_rows(p, X, U, held, delta, out, lo, hi):
     cos(phi) cos(theta) in out[0]."""
 
 
+@jit
+def _accelerations_held(p, X, U, held, tilt, b):
+    """Q + G u of (5) for drone b with per-drone parameters, from the coefficient rows of held
+    (:class:`HeldRow`; ``p`` is not read), without delta: the same numbers in the same
+    operations as :func:`_accelerations_shared`."""
+    r = HeldRow
+    dtheta = X[10, b]
+    n = numerators(held[r.DRAG_X, b], held[r.DRAG_Y, b], held[r.DRAG_Z, b], held[r.INERTIA_YZ, b],
+                   held[r.INERTIA_ZX, b], held[r.INERTIA_XY, b], held[r.ROTOR_INERTIA, b],
+                   held[r.FRICTION_X, b], held[r.FRICTION_Z, b], X[6, b], X[7, b], X[8, b], X[9, b],
+                   dtheta, X[11, b], held[r.OMEGA_BAR, b])
+    inv_m = held[r.INV_MASS, b]
+    return ((n[0] + U[0, b]) * inv_m, (n[1] + U[1, b]) * inv_m,
+            (n[2] + tilt * U[2, b]) * inv_m - held[r.GRAVITY, b],
+            (n[3] + U[3, b]) * held[r.INV_INERTIA_X, b],
+            (n[4] * held[r.INV_PITCH_DIVISOR, b]
+             + (-held[r.FRICTION_Y, b] * dtheta + U[4, b]) * held[r.INV_INERTIA_Y, b]),
+            (n[5] + U[5, b]) * held[r.INV_INERTIA_Z, b])
+
+
+@jit
+def _accelerations_shared(p, X, U, held, tilt, b):
+    """Q + G u of (5) for drone b (``tilt``: its cos(phi) cos(theta)), parameters read from
+    ``p``, without delta."""
+    dtheta = X[10, b]
+    n = drift_numerators(p, b, X[6, b], X[7, b], X[8, b], X[9, b], dtheta, X[11, b], held[0, b])
+    inv_m = 1.0 / lane(p.mass, b)
+    return ((n[0] + U[0, b]) * inv_m, (n[1] + U[1, b]) * inv_m,
+            (n[2] + tilt * U[2, b]) * inv_m - lane(p.gravity, b),
+            (n[3] + U[3, b]) * (1.0 / lane(p.inertia_x, b)),
+            (n[4] * (1.0 / lane(p.pitch_divisor, b))
+             + (-lane(p.friction_y, b) * dtheta + U[4, b]) * (1.0 / lane(p.inertia_y, b))),
+            (n[5] + U[5, b]) * (1.0 / lane(p.inertia_z, b)))
+
+
 @overload(_derivative_rows, jit_options={"cache": True})
 def _derivative_rows_impl(p, X, U, held, delta, out, lo, hi):
-    if isinstance(p.types[p.fields.index("mass")], numba.types.Array):
-        # per-drone parameters: from the coefficient rows of held, the same numbers in the same
-        # operations as the shared form below. Read from 16 parameter arrays, the loop needed
-        # more run-time overlap checks than LLVM allows and ran one drone at a time; from held
-        # it vectorises.
-        def lanes_impl(p, X, U, held, delta, out, lo, hi):
-            r = HeldRow
-            for b in range(*lane_range(lo, hi)):
-                dtheta = X[10, b]
-                n = numerators(held[r.DRAG_X, b], held[r.DRAG_Y, b], held[r.DRAG_Z, b], held[r.INERTIA_YZ, b],
-                               held[r.INERTIA_ZX, b], held[r.INERTIA_XY, b], held[r.ROTOR_INERTIA, b],
-                               held[r.FRICTION_X, b], held[r.FRICTION_Z, b], X[6, b], X[7, b], X[8, b], X[9, b],
-                               dtheta, X[11, b], held[r.OMEGA_BAR, b])
-                inv_m = held[r.INV_MASS, b]
-                out[6, b] = (n[0] + U[0, b]) * inv_m + stage_value(delta, 0, b)
-                out[7, b] = (n[1] + U[1, b]) * inv_m + stage_value(delta, 1, b)
-                out[8, b] = ((n[2] + out[0, b] * U[2, b]) * inv_m - held[r.GRAVITY, b]
-                             + stage_value(delta, 2, b))
-                out[9, b] = (n[3] + U[3, b]) * held[r.INV_INERTIA_X, b] + stage_value(delta, 3, b)
-                out[10, b] = (n[4] * held[r.INV_PITCH_DIVISOR, b]
-                              + (-held[r.FRICTION_Y, b] * dtheta + U[4, b]) * held[r.INV_INERTIA_Y, b]
-                              + stage_value(delta, 4, b))
-                out[11, b] = (n[5] + U[5, b]) * held[r.INV_INERTIA_Z, b] + stage_value(delta, 5, b)
-        return lanes_impl
+    # Per-drone parameters are read from the coefficient rows of held (the same numbers in the
+    # same operations as from p): read from 16 parameter arrays, the loop needed more run-time
+    # overlap checks than LLVM makes and ran one drone at a time; from held it vectorises.
+    per_drone = isinstance(p.types[p.fields.index("mass")], numba.types.Array)
+    accelerations = _accelerations_held if per_drone else _accelerations_shared
 
-    def shared_impl(p, X, U, held, delta, out, lo, hi):
+    if isinstance(delta, numba.types.Array):
+        # each drone's delta (the environments): added in a loop of its own. Read in the loop of
+        # the accelerations, its six rows were too many arrays for LLVM's overlap checks again,
+        # and that loop ran one drone at a time (the plant step cost about 45 % more). t + delta is the
+        # same addition either way, so the numbers are the same.
+        def lane_delta(p, X, U, held, delta, out, lo, hi):
+            for b in range(*lane_range(lo, hi)):
+                a = accelerations(p, X, U, held, out[0, b], b)
+                for j in range(6):
+                    out[6 + j, b] = a[j]
+            for j in range(6):
+                for b in range(*lane_range(lo, hi)):
+                    out[6 + j, b] = out[6 + j, b] + delta[j, b]
+        return lane_delta
+
+    def shared_delta(p, X, U, held, delta, out, lo, hi):
         for b in range(*lane_range(lo, hi)):
-            dtheta = X[10, b]
-            n = drift_numerators(p, b, X[6, b], X[7, b], X[8, b], X[9, b], dtheta, X[11, b], held[0, b])
-            inv_m = 1.0 / lane(p.mass, b)
-            out[6, b] = (n[0] + U[0, b]) * inv_m + stage_value(delta, 0, b)
-            out[7, b] = (n[1] + U[1, b]) * inv_m + stage_value(delta, 1, b)
-            out[8, b] = ((n[2] + out[0, b] * U[2, b]) * inv_m - lane(p.gravity, b)
-                         + stage_value(delta, 2, b))
-            out[9, b] = (n[3] + U[3, b]) * (1.0 / lane(p.inertia_x, b)) + stage_value(delta, 3, b)
-            out[10, b] = (n[4] * (1.0 / lane(p.pitch_divisor, b))
-                          + (-lane(p.friction_y, b) * dtheta + U[4, b]) * (1.0 / lane(p.inertia_y, b))
-                          + stage_value(delta, 4, b))
-            out[11, b] = (n[5] + U[5, b]) * (1.0 / lane(p.inertia_z, b)) + stage_value(delta, 5, b)
-    return shared_impl
+            a = accelerations(p, X, U, held, out[0, b], b)
+            for j in range(6):
+                out[6 + j, b] = a[j] + delta[j]
+    return shared_delta
 
 
 @jit

@@ -232,3 +232,30 @@ def test_per_drone_parameters_give_the_shared_form_bit_for_bit(drones, printed):
         np.testing.assert_array_equal(out[:, b], out_b[:, 0])
         model.rk4_lanes(p, Xb, Ub, held_b, dsrc, 0, 1e-3, rk4_work(12, 1), 0, 1)
         np.testing.assert_array_equal(X_rk4[:, b], Xb[:, 0])
+
+
+@given(st.lists(st.tuples(_STATE, _INPUT), min_size=1, max_size=19), st.lists(st.floats(-50.0, 50.0), min_size=6,
+                                                                                  max_size=6), st.booleans())
+def test_lane_disturbance_gives_the_shared_one_bit_for_bit(drones, delta, per_drone):
+    """Each drone's own delta (:class:`LaneDisturbance`, the environments'; added in a loop of its
+    own) and one delta for all (:class:`SharedDisturbance`, the simulator's; added in the loop of
+    the accelerations) give the same right-hand side and RK4 step, to the last bit."""
+    from quad_env.plant import LaneDisturbance, SharedDisturbance, rk4_work
+
+    n = len(drones)
+    X = np.ascontiguousarray(np.array([d[0] for d in drones]).T)
+    U = np.ascontiguousarray(np.array([d[1] for d in drones]).T)
+    p = _plant_lanes([ODD] * n) if per_drone else ODD.record()
+    table = np.ascontiguousarray(np.broadcast_to(np.array(delta), (1, 1, 3, 6)))
+    lanes = np.ascontiguousarray(np.broadcast_to(np.array(delta)[None, None, :, None], (1, 3, 6, n)))
+    results = []
+    for dsrc in (SharedDisturbance(table, 0), LaneDisturbance(lanes)):
+        held = np.zeros((model.HELD_SIZE, n))
+        model.paper_hold(p, U, held, 0, n)
+        out = np.empty((12, n))
+        model.paper_derivative(p, X, U, held, dsrc, 0, 1, out, 0, n)
+        X_rk4 = X.copy()
+        model.rk4_lanes(p, X_rk4, U, held, dsrc, 0, 1e-3, rk4_work(12, n), 0, n)
+        results.append((out, X_rk4))
+    np.testing.assert_array_equal(results[0][0], results[1][0])
+    np.testing.assert_array_equal(results[0][1], results[1][1])
