@@ -241,6 +241,15 @@ def _stepped(reset, active, b):
     return active[b] and not reset[b]
 
 
+@per_drone
+def _all_stepped(reset, active, lo, hi):
+    """Every drone of lo..hi takes a step in this call (:func:`_stepped`)."""
+    for b in range(lo, hi):
+        if not _stepped(reset, active, b):
+            return False
+    return True
+
+
 @jit
 def _measure(data, select, lo, hi):
     """meas = x + std * n(key, k) with k each drone's current step (counter-based normals,
@@ -415,27 +424,48 @@ def _commands(data, action, reset, active, lo, hi):
         for j in range(6):
             act[j, b] = action[b, j]
     m = pn.mass
+    every = _all_stepped(reset, active, lo, hi)  # (the common case: no test per drone)
+    beta = cfg.residual_filter
+    # rows of the integrator's scratch, free before the plant step: the clipped and filtered
+    # action and the commanded acceleration of a channel
+    clipped, commanded = scr.work.stage[0], scr.work.stage[1]
     for j in range(6):
         # G of the nominal model: 1/m, 1/m, tilt/m, 1/J_x, 1/J_y, 1/J_z (1 where G is singular)
         gain = 1.0 / m if j < 3 else 1.0 / (pn.inertia_x if j == 3 else (pn.inertia_y if j == 4 else pn.inertia_z))
         scale = cfg.action_scale[j]
         offset = cfg.action_offset[j]
         smoothness = cfg.smoothness_scale[j]
+        # every drone's values, in loops of few arrays each, which vectorise (with all of it in
+        # one loop LLVM needed more run-time overlap checks than it makes, and the loop ran one
+        # drone at a time); the rows of the drones that do not step are not used (act and
+        # scr.command: env_block zeroes their command), their state is left alone below
+        for b in range(*lane_range(lo, hi)):
+            a = min(max(act[j, b], -1.0), 1.0)
+            clipped[b] = a if beta == 0.0 else beta * lanes.action_prev[j, b] + (1.0 - beta) * a  # (_filtered)
+        for b in range(*lane_range(lo, hi)):
+            act[j, b] = scale * clipped[b]  # the residual, for out.residual below
         for b in range(*lane_range(lo, hi)):
             t_meas = lanes.tilt[b]
             gj = 1.0 if abs(t_meas) < SINGULAR_TOLERANCE else (t_meas / m if j == 2 else gain)
-            a = _filtered(cfg, lanes, j, b, min(max(act[j, b], -1.0), 1.0))
-            res = scale * a
-            if cfg.residual:
-                u = lanes.expert_u[j, b] + res / gj
-                acmd = lanes.expert_acc[j, b] + res
-            else:
-                acmd = offset + res
-                u = acmd / gj
-            if _stepped(reset, active, b):
-                act[j, b] = res  # (the residual, for out.residual below)
-                _count_action(lanes, scr, j, b, a, acmd, smoothness)
-                scr.command[j, b] = u
+            scr.command[j, b] = (lanes.expert_u[j, b] + act[j, b] / gj if cfg.residual
+                                 else (offset + act[j, b]) / gj)
+        for b in range(*lane_range(lo, hi)):
+            commanded[b] = lanes.expert_acc[j, b] + act[j, b] if cfg.residual else offset + act[j, b]
+        # the reward's action terms and the previous-action state of the stepped drones (_count_action)
+        if every:
+            for b in range(*lane_range(lo, hi)):
+                dsm = _clip((commanded[b] - lanes.acc_prev[j, b]) / smoothness, SMOOTH_CLIP)
+                scr.smooth[b] += dsm * dsm if lanes.step[b] > 0 else 0.0
+            for b in range(*lane_range(lo, hi)):
+                scr.effort[b] += clipped[b] * clipped[b]
+            for b in range(*lane_range(lo, hi)):
+                lanes.acc_prev[j, b] = commanded[b]
+            for b in range(*lane_range(lo, hi)):
+                lanes.action_prev[j, b] = clipped[b]
+        else:
+            for b in range(*lane_range(lo, hi)):
+                if _stepped(reset, active, b):
+                    _count_action(lanes, scr, j, b, clipped[b], commanded[b], smoothness)
     for b in range(*lane_range(lo, hi)):
         if _stepped(reset, active, b):
             for j in range(6):
