@@ -342,8 +342,8 @@ def env_cost_verdict(rows: list) -> str:
     where = "below" if judged < VECTOR_ENV_TARGET else "at or above"
     config = (f" ({rows[bench]['threads']} threads, {rows[bench]['n']} drones)"
               if "threads" in rows[bench] and "n" in rows[bench] else "")
-    spread = (f"{min(shares):.2f}" if f"{min(shares):.2f}" == f"{max(shares):.2f}"
-              else f"{min(shares):.2f}-{max(shares):.2f}")
+    low, high = f"{min(shares):.2f}", f"{max(shares):.2f}"
+    spread = low if low == high else f"{low}-{high}"
     return (f"The environment kernel alone reaches {spread} of the closed loop's rate, "
             f"{judged:.2f} in the benchmark's configuration{config}: "
             f"{where} the {VECTOR_ENV_TARGET} that the whole vector env is to reach.")

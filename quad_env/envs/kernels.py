@@ -410,8 +410,14 @@ def _commands(data, action, reset, active, lo, hi):
 
     Channel by channel over the drones: the action (N, 6) is first copied into lanes, and the
     residual goes back into the drone-major ``out.residual`` at the end. Every drone's values
-    are computed; the stepped drones' are stored (:func:`_filtered` and :func:`_count_action`,
-    as on the rotor plant).
+    are computed, in loops of few arrays each; the stepped drones' reward terms and
+    previous-action state are stored (:func:`_count_action`, its parts in loops of their own
+    where the whole block steps). The loops write out :func:`_filtered` and :func:`_count_action`
+    (the rotor plant's commands call them) and test the block with :func:`_all_stepped`. In
+    alternating phase profiles (scripts/env_cost.py's clock, 2026-12-23) one loop calling
+    :func:`_count_action` made the phase 20-30 ns per drone-step slower, and calling
+    :func:`_filtered` while testing ``scr.stepped`` with :func:`_all_true` (set at the block's
+    start) 4-10 ns slower; calling :func:`_filtered` alone could not be told apart.
     """
     cfg, pn, lanes, out, scr = data.config, data.nominal, data.lanes, data.outputs, data.scratch
     for b in range(*lane_range(lo, hi)):
