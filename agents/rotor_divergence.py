@@ -209,7 +209,7 @@ def _draws_sentence(dr: dict) -> str:
     lo, hi = dr["motor_tau_range"]
     refs = ", ".join(f"{name} {k}" for name, k in dr["lost_references"].items())
     share = dr["share_at_least_lost_min"]
-    where = ("they are the slow motors, against which the expert's motor model, built at the low end of the "
+    where = ("they are the slow motors, against which the expert's one motor model, near the fast end of the "
              "range, is most wrong (the expert statistics' last rows)" if share <= SLOW_SHARE else
              "the losses are not confined to the slow end of the range")
     return (f"The lost episodes and runs all have a motor time constant tau_m of {min(taus):.3f} s or more "

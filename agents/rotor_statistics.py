@@ -18,15 +18,16 @@ ENV_ID = "QuadRotorResidualBenchmark-v0"
 DATA = Path(__file__).resolve().parent.parent / "docs" / "data" / "rotor_benchmark_statistics.json"
 
 #: (name, what it is, the environment keywords over the preset's, the controllers flown: None for all of
-#: :data:`CONTROLLERS`). The last three ask where the expert's lost episodes come from: its model of the
-#: motors is built at the low end of the benchmark's tau_m range (``expert_motor_tau``, 0.01 s).
+#: :data:`CONTROLLERS`). The last three ask where the expert's lost episodes come from: one fixed model of
+#: the motors (``expert_motor_tau``; the preset's 0.015 s, tuned by :mod:`agents.rotor_expert`) for
+#: motors drawn in [0.01, 0.08] s.
 VARIANTS = (
     ("benchmark", "the benchmark as specified", {}, None),
     ("no-delay", "without the one-step action delay", {"action_delay": 0}, None),
     ("nominal-motors", "without the delay, tau_m = 0.02 s fixed, no mass/inertia mismatch",
      {"action_delay": 0, "motor_tau": 0.02, "mass_scale": 1.0, "inertia_scale": 1.0}, None),
-    ("slow-motors", "tau_m = 0.08 s fixed (the slow end of the range), the expert's motor model at 0.01 s "
-     "(the low end, as in the benchmark)", {"motor_tau": 0.08, "expert_motor_tau": 0.01}, ("arptnsmc",)),
+    ("slow-motors", "tau_m = 0.08 s fixed (the slow end of the range), the expert's motor model at 0.015 s "
+     "(as in the benchmark)", {"motor_tau": 0.08}, ("arptnsmc",)),
     ("slow-motors-matched", "tau_m = 0.08 s fixed, the expert's motor model at 0.08 s (matched)",
      {"motor_tau": 0.08, "expert_motor_tau": 0.08}, ("arptnsmc",)),
     ("middle-motor-model", "the benchmark with the expert's motor model at 0.045 s (the middle of the range)",

@@ -48,6 +48,7 @@ BLOCKS: tuple[Block, ...] = (
     Block("residual-rl-results", "docs/RESIDUAL_RL.md", "agents.rl_report:results"),
     Block("residual-rl-readme", "README.md", "agents.rl_report:readme"),
     Block("rotor-benchmark-statistics", "docs/RESIDUAL_RL.md", "agents.rotor_statistics:markdown"),
+    Block("rotor-benchmark-expert", "docs/RESIDUAL_RL.md", "agents.rotor_expert:markdown"),
     Block("rotor-benchmark-results", "docs/RESIDUAL_RL.md", "agents.rotor_report:markdown"),
     Block("rotor-benchmark-pilots", "docs/RESIDUAL_RL.md", "agents.rotor_report:pilots_markdown"),
     Block("rotor-benchmark-learned", "docs/RESIDUAL_RL.md", "agents.rotor_report:learned_markdown"),

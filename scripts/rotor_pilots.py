@@ -1,6 +1,6 @@
 """Tabulate single-seed pilot runs of the rotor benchmark and rewrite the doc block that quotes them.
 
-    python scripts/rotor_pilots.py LABEL=RUN_DIR [LABEL=RUN_DIR ...]
+    python scripts/rotor_pilots.py [--append] LABEL=RUN_DIR [LABEL=RUN_DIR ...]
 
 Each RUN_DIR is a ``quadtrack train`` folder (its ``config.yml`` and ``evaluations.csv``) or a
 ``quadtrack sweep`` folder (its ``summary.json``; the numbers are then the means over its
@@ -10,7 +10,9 @@ action type), the evaluation at step 0 (for a residual: the untrained zero resid
 expert) and the evaluation ``quadtrack train`` selected as its best model
 (``agents.train.selection_key``), all on the evaluation seeds (100,000 on), never the held-out
 ones. Writes docs/data/rotor_pilots.json and the block ``rotor-benchmark-pilots`` of
-docs/RESIDUAL_RL.md.
+docs/RESIDUAL_RL.md. With ``--append`` the runs are added after those the JSON already holds
+(whose folders need not exist any more; ``--relabel OLD=NEW`` renames one of them), and the
+recorded command gains this one.
 """
 
 import argparse
@@ -29,6 +31,9 @@ from quad_env import docblocks
 
 parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
 parser.add_argument("pilots", nargs="+", metavar="LABEL=RUN_DIR")
+parser.add_argument("--append", action="store_true", help="add the runs to those of docs/data/rotor_pilots.json")
+parser.add_argument("--relabel", action="append", default=[], metavar="OLD=NEW",
+                    help="with --append: rename a run the JSON already holds")
 args = parser.parse_args()
 
 
@@ -80,6 +85,16 @@ for item in args.pilots:
     else:
         sys.exit(f"error: expected LABEL=RUN_DIR with a quadtrack train or sweep folder, got {item!r}")
 command = " ".join(["python scripts/rotor_pilots.py"] + [shlex.quote(a) for a in sys.argv[1:]])
+if args.append:
+    before = json.loads(rotor_report.PILOTS.read_text())
+    for item in args.relabel:
+        old_label, _, new_label = item.partition("=")
+        matches = [p for p in before["pilots"] if p["label"] == old_label]
+        if not matches or not new_label:
+            sys.exit(f"error: --relabel {item!r}: no run labelled {old_label!r} (or no new label)")
+        for p in matches:
+            p["label"] = new_label
+    pilots, command = before["pilots"] + pilots, f"{before['command']}`, then `{command}"
 data = {"pilots": pilots, "command": command}
 rotor_report.PILOTS.write_text(json.dumps(data, indent=1) + "\n")
 print(rotor_report.pilots_markdown())

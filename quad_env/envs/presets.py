@@ -88,6 +88,10 @@ ROTOR_RESIDUAL_BENCHMARK = {
     "expert_kwargs": {"discretization": "implicit", "tp": 10.0, "eps1": 0.05, "outer": {"tp": 40.0, "eps1": 0.1},
                       "filter_frequency": 20.0},
     "delay_compensation": True,
+    # The expert's model of the motors (its delay compensation and rotor-speed feedback): tuned on
+    # episodes of its own, the lowest tail RMSE among the models that lose no more episodes than
+    # the environments' default, the low end of motor_tau (scripts/rotor_expert_tuning.py).
+    "expert_motor_tau": 0.015,
 }
 
 PRESETS: dict[str, dict] = {
