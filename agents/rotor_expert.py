@@ -24,6 +24,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from quad_env.envs.presets import PRESETS
+
 ROOT = Path(__file__).resolve().parent.parent
 DATA = ROOT / "docs" / "data" / "rotor_expert_tuning.json"
 ENV_ID = "QuadRotorResidualBenchmark-v0"
@@ -31,7 +33,7 @@ ENV_ID = "QuadRotorResidualBenchmark-v0"
 #: The expert's motor models tried [s].
 MOTOR_TAUS = (0.01, 0.0125, 0.015, 0.0175, 0.02, 0.025, 0.03, 0.045)
 #: The environments' default model: the low end of the benchmark's tau_m range.
-DEFAULT_TAU = 0.01
+DEFAULT_TAU = float(PRESETS["rotor-residual-benchmark"]["motor_tau"][0])
 TUNING_SEED, TUNING_EPISODES = 4_000_000, 2000
 CHECK_SEED, CHECK_EPISODES = 5_000_000, 4000
 
@@ -45,10 +47,15 @@ def _fly(tau: float, seed: int, episodes: int) -> dict:
             "chattering": s["chattering"].get("mean")}
 
 
+def _default_lost(rows: list[dict], default: float) -> int:
+    """The episodes that ``default``'s row of ``rows`` loses."""
+    return next(r["lost"] for r in rows if r["expert_motor_tau"] == default)
+
+
 def select(rows: list[dict], default: float = DEFAULT_TAU) -> float:
     """The model of ``rows`` with the lowest mean tail RMSE among those losing no more episodes
     than ``default``'s row."""
-    limit = next(r["lost"] for r in rows if r["expert_motor_tau"] == default)
+    limit = _default_lost(rows, default)
     allowed = [r for r in rows if r["lost"] <= limit and r["rmse"] is not None]
     return min(allowed, key=lambda r: r["rmse"])["expert_motor_tau"]
 
@@ -65,11 +72,6 @@ def tune(taus=MOTOR_TAUS) -> dict:
 def save(data: dict, path: Path = DATA) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text(json.dumps(data, indent=2, sort_keys=True) + "\n")
-
-
-def selected(path: Path = DATA) -> float:
-    """The model :data:`DATA` selects."""
-    return float(json.loads(path.read_text())["selected"])
 
 
 def _row(r: dict, note: str = "") -> str:
@@ -93,7 +95,7 @@ def markdown() -> str:
              "episodes flown [m]; chattering: of the rotor commands [rad/s²].", "",
              "| expert_motor_tau | lost | RMSE | chattering |", "|---|---|---|---|"]
     lines += [_row(r, note(r)) for r in d["rows"]]
-    limit = next(r["lost"] for r in d["rows"] if r["expert_motor_tau"] == default)
+    limit = _default_lost(d["rows"], default)
     lines += ["", f"Rule: the lowest RMSE among the models that lose no more than the default's {limit}: "
               f"**{chosen * 1000:g} ms**, the preset's. On {d['check'][0]['episodes']:,} more episodes "
               f"(seeds from {d['check_seed']:,}):", "",

@@ -14,6 +14,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from quad_env.envs.presets import PRESETS
+
 ENV_ID = "QuadRotorResidualBenchmark-v0"
 DATA = Path(__file__).resolve().parent.parent / "docs" / "data" / "rotor_benchmark_statistics.json"
 
@@ -26,8 +28,9 @@ VARIANTS = (
     ("no-delay", "without the one-step action delay", {"action_delay": 0}, None),
     ("nominal-motors", "without the delay, tau_m = 0.02 s fixed, no mass/inertia mismatch",
      {"action_delay": 0, "motor_tau": 0.02, "mass_scale": 1.0, "inertia_scale": 1.0}, None),
-    ("slow-motors", "tau_m = 0.08 s fixed (the slow end of the range), the expert's motor model at 0.015 s "
-     "(as in the benchmark)", {"motor_tau": 0.08}, ("arptnsmc",)),
+    ("slow-motors", "tau_m = 0.08 s fixed (the slow end of the range), the expert's motor model at "
+     f"{PRESETS['rotor-residual-benchmark']['expert_motor_tau']:g} s (as in the benchmark)", {"motor_tau": 0.08},
+     ("arptnsmc",)),
     ("slow-motors-matched", "tau_m = 0.08 s fixed, the expert's motor model at 0.08 s (matched)",
      {"motor_tau": 0.08, "expert_motor_tau": 0.08}, ("arptnsmc",)),
     ("middle-motor-model", "the benchmark with the expert's motor model at 0.045 s (the middle of the range)",

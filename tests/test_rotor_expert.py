@@ -32,4 +32,5 @@ def test_the_doc_block_renders_the_data():
     text = rotor_expert.markdown()
     data = json.loads(rotor_expert.DATA.read_text())
     assert f"**{data['selected'] * 1000:g} ms**" in text
-    assert text.count("(selected)") == 2 and len(data["check"]) == 2 or data["selected"] == data["default"]
+    if data["selected"] != data["default"]:  # (the selected model's row in both tables)
+        assert text.count("(selected)") == 2 and len(data["check"]) == 2
