@@ -51,22 +51,26 @@ QuadResidualBenchmark-v0: &residual
 # evaluation seeds, docs/RESIDUAL_RL.md): errors here are ~50 times the paper benchmark's, a
 # full episode costs ~4500, and with gamma 0.98 (horizon ~50 steps, what a position error
 # needs) the default penalty of 100 is less than the discounted cost of flying on; gamma 0.9
-# did not reduce the RMSE. residual_filter 0.9: the action passes a first-order low-pass
-# (time constant ~0.1 s at 100 Hz) before it becomes the residual; without it the policy's
+# did not reduce the RMSE. residual_filter: the action passes a first-order low-pass (at 0.9,
+# a time constant of ~0.1 s at 100 Hz) before it becomes the residual; without it the policy's
 # step-to-step jitter on the noisy measurements multiplied the rotor commands' chattering
 # (~+900 % over five seeds), with it the 60k-step pilot ended at the expert's chattering.
 # With the filter on, a smoothness weight of 0.2 (not the paper benchmark's 0.05) lowered both
-# the RMSE and the chattering in its seed-0 pilot. The budget of every seed is 100k steps
-# (the issue allows 300k).
+# the RMSE and the chattering in its seed-0 pilot on the 10 ms expert. On the expert with the
+# tuned motor model (15 ms) five seeds of 0.2 chattered well above the expert on the evaluation
+# seeds; five seeds of 0.5 less so, and five seeds of 0.5 with the filter at 0.95 (a time
+# constant of ~0.2 s) the least of the three, at a slightly smaller RMSE cut (docs/RESIDUAL_RL.md,
+# the pilots' table): hence 0.5 and 0.95.
+# The budget of every seed is 100k steps (the issue allows 300k).
 QuadRotorResidualBenchmark-v0:
   <<: *residual
   n_timesteps: !!float 1e5
   gamma: 0.98
   env_kwargs:
-    residual_filter: 0.9
+    residual_filter: 0.95
     residual_scale: [3, 3, 0.3, 0, 0, 0]
     smoothness_scale: [10, 10, 10, 1000000, 1000000, 1000000]
-    reward_weights: {alive: 0.0, position: 60.0, attitude: 15.0, smoothness: 0.2, effort: 0.03, divergence: 1000.0}
+    reward_weights: {alive: 0.0, position: 60.0, attitude: 15.0, smoothness: 0.5, effort: 0.03, divergence: 1000.0}
 
 # The same on the plain residual environment (give the scenario with --env-kwargs preset=...).
 QuadTrackingResidual-v0:
