@@ -60,7 +60,7 @@ QuadResidualBenchmark-v0: &residual
 # tuned motor model (15 ms) five seeds of 0.2 chattered well above the expert on the evaluation
 # seeds; five seeds of 0.5 less so, and five seeds of 0.5 with the filter at 0.95 (a time
 # constant of ~0.2 s) the least of the three, at a slightly smaller RMSE cut (docs/RESIDUAL_RL.md,
-# the pilots' table): hence 0.5 and 0.95.
+# the pilots' table): hence 0.5 and 0.95. (Weight 1.0 with the filter at 0.95 chattered more.)
 # The budget of every seed is 100k steps (the issue allows 300k).
 QuadRotorResidualBenchmark-v0:
   <<: *residual
