@@ -77,6 +77,14 @@ def geometric_gains(position: float, attitude: float, filter_frequency: float) -
             "filter_frequency": float(filter_frequency)}
 
 
+def lowest_rmse_within(rows: list[dict], limit: int, lost: str = "diverged") -> dict | None:
+    """The row of ``rows`` with the lowest ``"rmse"`` among those that lose (``row[lost]``) no more
+    than ``limit`` episodes and have an RMSE; None if there is none. The tuning rule of this
+    module's baselines and of the rotor expert's motor model (:mod:`agents.rotor_expert`)."""
+    ok = [r for r in rows if r["rmse"] is not None and r[lost] <= limit]
+    return min(ok, key=lambda r: r["rmse"]) if ok else None
+
+
 def tune_geometric(env_id: str, env_kwargs: dict, grid: dict = GEOMETRIC_GRID, seeds=TUNING_SEEDS) -> dict:
     """``{"gains", "bandwidths", "seeds", "expert_diverged", "expert_rmse", "table": [{"position", "attitude",
     "filter", "rmse", "diverged"}]}``: the grid's best setting on the training-range ``seeds``
@@ -95,8 +103,7 @@ def tune_geometric(env_id: str, env_kwargs: dict, grid: dict = GEOMETRIC_GRID, s
     for wp, wa, wf in itertools.product(grid["position"], grid["attitude"], grid["filter"]):
         rmse, diverged = fly(geometric_env_kwargs(env_kwargs, geometric_gains(wp, wa, wf)))
         table.append({"position": wp, "attitude": wa, "filter": wf, "rmse": rmse, "diverged": diverged})
-    ok = [r for r in table if r["rmse"] is not None and r["diverged"] <= expert_diverged]
-    best = min(ok, key=lambda r: r["rmse"]) if ok else None
+    best = lowest_rmse_within(table, expert_diverged)
     return {"gains": geometric_gains(best["position"], best["attitude"], best["filter"]) if best else None,
             "bandwidths": None if best is None else {k: best[k] for k in ("position", "attitude", "filter")},
             "seeds": [int(seeds[0]), int(seeds[-1])], "expert_diverged": expert_diverged, "expert_rmse": expert_rmse,
@@ -117,6 +124,5 @@ def tune_lowpass(env_id: str, env_kwargs: dict, alphas=LOWPASS_ALPHAS, seeds=TUN
                       "diverged": int(sum(e.diverged for e in eps))})
     expert = next((r for r in table if r["alpha"] == 1.0), None)
     limit = expert["diverged"] if expert is not None else min(r["diverged"] for r in table)
-    ok = [r for r in table if r["rmse"] is not None and r["diverged"] <= limit] or table
-    best = min(ok, key=lambda r: (np.inf if r["rmse"] is None else r["rmse"]))
+    best = lowest_rmse_within(table, limit) or min(table, key=lambda r: (np.inf if r["rmse"] is None else r["rmse"]))
     return {"alpha": best["alpha"], "seeds": [int(seeds[0]), int(seeds[-1])], "table": table}

@@ -24,6 +24,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from agents.baselines import lowest_rmse_within
 from quad_env.envs.presets import PRESETS
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -55,9 +56,10 @@ def _default_lost(rows: list[dict], default: float) -> int:
 def select(rows: list[dict], default: float = DEFAULT_TAU) -> float:
     """The model of ``rows`` with the lowest mean tail RMSE among those losing no more episodes
     than ``default``'s row."""
-    limit = _default_lost(rows, default)
-    allowed = [r for r in rows if r["lost"] <= limit and r["rmse"] is not None]
-    return min(allowed, key=lambda r: r["rmse"])["expert_motor_tau"]
+    best = lowest_rmse_within(rows, _default_lost(rows, default), lost="lost")
+    if best is None:
+        raise ValueError("no motor model loses no more episodes than the default and has an RMSE")
+    return best["expert_motor_tau"]
 
 
 def tune(taus=MOTOR_TAUS) -> dict:
