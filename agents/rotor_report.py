@@ -168,9 +168,10 @@ def pilots_markdown() -> str:
              "residual, step 0 is the untrained zero residual, i.e. the expert; the change is the "
              "selected evaluation's against it.", "",
              "| run | env | seeds | eval episodes | steps | γ | residual x/y/z [m/s²] | residual filter "
-             "| smoothness weight, scale | divergence penalty | diverged at step 0 | selected at | eval RMSE [m] "
+             "| smoothness weight, scale | command variation weight | divergence penalty "
+             "| diverged at step 0 | selected at | eval RMSE [m] "
              "| eval chattering | diverged |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for p in data["pilots"]:
         s, sel = p["settings"], p["selected"]
         env = s["env_id"] + (f" ({s['action_type']})" if s["action_type"] else "")
@@ -178,6 +179,7 @@ def pilots_markdown() -> str:
             f"| {p['label']} | {env} | {p['seeds']} | {p['eval_episodes']} | {s['timesteps']:,} | {fmt(s['gamma'])} | "
             f"{fmt(s['residual_scale'])} | "
             f"{fmt(s['residual_filter'])} | {fmt(s['smoothness_weight'])}, {fmt(s['smoothness_scale'])} | "
+            f"{fmt(s.get('command_variation_weight'))} | "
             f"{fmt(s['divergence_penalty'])} | {p['step0']['diverged_share']:.0%} | {sel['steps']:,.0f} | "
             f"{value(p, 'rmse_mean', '.4f')} | {value(p, 'chattering_mean', '.0f')} | {sel['diverged_share']:.0%} |")
     lines += ["", f"(`{data['command']}`.)"]

@@ -6,7 +6,7 @@ Each RUN_DIR is a ``quadtrack train`` folder (its ``config.yml`` and ``evaluatio
 ``quadtrack sweep`` folder (its ``summary.json``; the numbers are then the means over its
 trials). For each run the script keeps the settings that the pilots varied (environment,
 budget, gamma, residual authority and filter, smoothness weight and scale, divergence penalty,
-action type), the evaluation at step 0 (for a residual: the untrained zero residual, i.e. the
+command-variation weight, action type), the evaluation at step 0 (for a residual: the untrained zero residual, i.e. the
 expert) and the evaluation ``quadtrack train`` selected as its best model
 (``agents.train.selection_key``), all on the evaluation seeds (100,000 on), never the held-out
 ones. Writes docs/data/rotor_pilots.json and the block ``rotor-benchmark-pilots`` of
@@ -56,6 +56,7 @@ def pilot(label: str, run: Path) -> dict:
         "smoothness_weight": weights.get("smoothness"),
         "smoothness_scale": (kw.get("smoothness_scale") or [None])[0],
         "divergence_penalty": weights.get("divergence"),
+        "command_variation_weight": weights.get("command_variation"),
     }
     best = min(rows, key=selection_key)
     return {"label": label, "run": str(run), "settings": settings, "step0": rows[0], "selected": best,

@@ -471,6 +471,48 @@ def test_the_saturation_term_costs_its_weight_on_each_step_whose_rotor_command_w
     np.testing.assert_array_equal(*paper)
 
 
+@pytest.mark.parametrize("env_id, kwargs", [
+    ("QuadRotorResidualBenchmark-v0", {}),
+    ("QuadTracking-v0", dict(dynamics="rotors", vehicle="crazyflie", dt=0.01, action_type="thrust-rates")),
+    ("QuadTrackingResidual-v0", {}),
+])
+def test_the_command_variation_term_costs_the_l1_change_of_the_applied_command(env_id, kwargs):
+    """reward_weights["command_variation"]: the reward drops by the weight times the mean over the
+    entries of info["control"] of |u_k - u_k-1| / control_scale (w_max on rotors, so after the
+    rate loop too; smoothness_scale m or J on model (5)), nothing on an episode's first step, and
+    the flight is the same; the default weight 0 leaves every reward as it was."""
+    from quad_env.envs.core import control_scale
+
+    runs = []
+    for weight in (0.0, 3.0):
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            vec = gym.make_vec(env_id, num_envs=8, vectorization_mode="vector_entry_point",
+                               reward_weights={"command_variation": weight}, **kwargs)
+        vec.reset(seed=5)
+        rng = np.random.default_rng(4)
+        rewards, controls, ended = [], [], []
+        for _ in range(60):
+            _, reward, terminated, truncated, info = vec.step(rng.uniform(-1, 1, vec.action_space.shape))
+            rewards.append(reward.copy())
+            controls.append(info["control"].copy())
+            ended.append(terminated | truncated)
+        scale = control_scale(vec.unwrapped.params)
+        runs.append((np.array(rewards), np.array(controls), np.array(ended)))
+        vec.close()
+    (r0, c0, e0), (r3, c3, e3) = runs
+    np.testing.assert_array_equal(c0, c3)
+    np.testing.assert_array_equal(e0, e3)
+    # the steps of a first episode after its first (no drone has ended before them)
+    alive = np.cumsum(e0, axis=0) == 0
+    change = np.mean(np.minimum(np.abs(np.diff(c0, axis=0)) / scale, 10.0), axis=2)
+    expected = 3.0 * change
+    rows = alive[1:]
+    assert np.count_nonzero(expected[rows]) > 100  # (with an action delay the first command is held)
+    np.testing.assert_allclose((r0 - r3)[1:][rows], expected[rows], rtol=1e-9, atol=1e-12)
+    np.testing.assert_array_equal(r0[0], r3[0])  # the first step counts no change
+
+
 @pytest.mark.parametrize("env_id, kwargs, mode", [
     ("QuadTrackingResidual-v0", dict(sensor_noise=(0.01, 0.01, 0.02, 0.02), disturbance="random-hybrid"), "NextStep"),
     ("QuadTracking-v0", {}, "SameStep"),

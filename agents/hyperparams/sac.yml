@@ -61,6 +61,10 @@ QuadResidualBenchmark-v0: &residual
 # seeds; five seeds of 0.5 less so, and five seeds of 0.5 with the filter at 0.95 (a time
 # constant of ~0.2 s) the least of the three, at a slightly smaller RMSE cut (docs/RESIDUAL_RL.md,
 # the pilots' table): hence 0.5 and 0.95. (Weight 1.0 with the filter at 0.95 chattered more.)
+# Those terms count the virtual accelerations; the chattering index counts the rotor commands.
+# A term on those themselves, command_variation (the L1 change of the applied, normalised rotor
+# commands per step), took the seed-0 pilot below the expert's chattering at weight 30 with the
+# RMSE cut kept (150 cut the RMSE less): hence command_variation 30.
 # The budget of every seed is 100k steps (the issue allows 300k).
 QuadRotorResidualBenchmark-v0:
   <<: *residual
@@ -70,7 +74,8 @@ QuadRotorResidualBenchmark-v0:
     residual_filter: 0.95
     residual_scale: [3, 3, 0.3, 0, 0, 0]
     smoothness_scale: [10, 10, 10, 1000000, 1000000, 1000000]
-    reward_weights: {alive: 0.0, position: 60.0, attitude: 15.0, smoothness: 0.5, effort: 0.03, divergence: 1000.0}
+    reward_weights: {alive: 0.0, position: 60.0, attitude: 15.0, smoothness: 0.5, effort: 0.03, divergence: 1000.0,
+                     command_variation: 30.0}
 
 # The same on the plain residual environment (give the scenario with --env-kwargs preset=...).
 QuadTrackingResidual-v0:

@@ -65,6 +65,7 @@ class DroneBatch:
         self.lanes = kernels.DroneLanes(
             x=np.zeros((n_state, w)), meas=np.zeros((n_state, w)), tilt=np.ones(n), expert_u=np.zeros((6, w)),
             expert_acc=np.zeros((6, w)), acc_prev=np.zeros((6, w)), action_prev=np.zeros((6, w)),
+            control_prev=np.zeros((6, w)),
             delay_buffer=np.zeros((params.action_delay + 1, 6, w)),
             plant=plant,
             d_offset=np.zeros((6, w)), d_amplitude=np.zeros((6, k, w)), d_frequency=np.zeros((6, k, w)),
@@ -112,7 +113,7 @@ class DroneBatch:
             expert_u=np.zeros((6, w)),
             sliding=np.zeros((6, w)), singular=np.zeros(w, dtype=np.bool_), terms=model_terms(w),
             bad=np.zeros(w, dtype=np.bool_), stepped=np.zeros(w, dtype=np.bool_),
-            expert_ran=np.zeros(w, dtype=np.bool_), effort=np.zeros(w), smooth=np.zeros(w),
+            expert_ran=np.zeros(w, dtype=np.bool_), effort=np.zeros(w), smooth=np.zeros(w), variation=np.zeros(w),
             predicted=np.zeros((n_state, w)),
             pred_held=np.zeros((n_held, w)), pred_work=rk4_work(n_state, w), pred_command=np.zeros((6, w)),
             pred_zero=np.zeros((sub, 3, 6, w)))

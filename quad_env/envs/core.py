@@ -24,9 +24,11 @@ import numpy as np
 from controllers.activations import ActivationParams, activation_params
 from quad_env.params import PAPER_PARAMS, QuadrotorParams
 
-REWARD_TERMS = ("alive", "position", "attitude", "velocity", "effort", "smoothness", "divergence", "saturation")
+REWARD_TERMS = ("alive", "position", "attitude", "velocity", "effort", "smoothness", "divergence", "saturation",
+                "command_variation")
 DEFAULT_REWARD_WEIGHTS = {"alive": 1.0, "position": 1.0, "attitude": 0.25, "velocity": 0.0,
-                          "effort": 0.01, "smoothness": 0.01, "divergence": 100.0, "saturation": 0.0}
+                          "effort": 0.01, "smoothness": 0.01, "divergence": 100.0, "saturation": 0.0,
+                          "command_variation": 0.0}
 DEFAULT_SAFE_BOX = {"position": 3.0, "attitude": 1.2, "speed": 20.0, "rate": 50.0}
 DEFAULT_INITIAL_SPREAD = (0.5, 0.3, 0.2, 0.2)
 DEFAULT_TRACKING_SCALE = 20.0
@@ -610,6 +612,7 @@ class RewardWeights(NamedTuple):
     smoothness: float
     divergence: float
     saturation: float  #: rotor plant: per step whose applied rotor command was cut by the allocation
+    command_variation: float  #: mean |change of the applied command| / control_scale per step (L1)
 
 
 class EnvConfig(NamedTuple):
@@ -637,6 +640,7 @@ class EnvConfig(NamedTuple):
     action_offset: np.ndarray   #: (6,) acceleration at zero action (tracking env only)
     noise_std: np.ndarray       #: (12,) sensor noise std per state component
     smoothness_scale: np.ndarray  #: (6,) normalisation of the change of commanded acceleration
+    control_scale: np.ndarray   #: (control size,) normalisation of the applied command's change (command_variation)
     expert_obs_offset: np.ndarray  #: (6,) subtracted from the expert's commanded acceleration
     expert_obs_scale: np.ndarray  #: (6,) then divided by this in the observation
     ref_accel_scale: float      #: the reference acceleration is divided by this
@@ -652,6 +656,18 @@ class EnvConfig(NamedTuple):
     plant: object               #: that plant as one record of scalars (PlantParams; RotorParams on rotors)
     ref_tables: np.ndarray      #: (R, horizon + 1, 18) [Gamma_d, Gamma_d', Gamma_d''] at t = k dt
     dist_table: np.ndarray      #: (horizon, substeps, 3, 6) shared disturbance (or a (1, ...) dummy)
+
+
+def control_scale(params: EnvParams) -> np.ndarray:
+    """The normalisation of the reward's ``command_variation`` term, per entry of ``info["control"]``:
+    w_max on the rotor plant (the change of the normalised rotor command), and on model (5) the
+    ``smoothness_scale`` carried to u through the nominal model (m for u1..u3, J_x, J_y, J_z for
+    u4..u6), so that both action terms count a change of one scale alike."""
+    if params.rotors:
+        return np.full(4, float(params.vehicle.w_max))
+    pn = params.nominal
+    inertia = (pn.mass, pn.mass, pn.mass, pn.inertia_x, pn.inertia_y, pn.inertia_z)
+    return np.asarray(params.smoothness_scale, dtype=np.float64) * np.asarray(inertia, dtype=np.float64)
 
 
 def build_config(params: EnvParams) -> EnvConfig:
@@ -688,6 +704,7 @@ def build_config(params: EnvParams) -> EnvConfig:
         surface=activation_params(*params.surface),
         action_scale=arr(params.action_scale), action_offset=arr(params.action_offset),
         noise_std=arr(params.sensor_noise), smoothness_scale=arr(params.smoothness_scale),
+        control_scale=arr(control_scale(params)),
         expert_obs_offset=arr(params.expert_obs_offset), expert_obs_scale=arr(params.expert_obs_scale),
         ref_accel_scale=float(REF_ACCEL_OBS_SCALE), rotors=bool(params.rotors), tracked=tracked,
         rotor_hover=float(params.vehicle.hover_speed) if params.rotors else 1.0,

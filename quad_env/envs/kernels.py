@@ -102,6 +102,7 @@ class DroneLanes(NamedTuple):
     expert_acc: np.ndarray  #: (6, N) G(measured) expert_u, the expert's commanded acceleration
     acc_prev: np.ndarray    #: (6, N) previous total commanded acceleration
     action_prev: np.ndarray  #: (6, N) previous (clipped) action
+    control_prev: np.ndarray  #: (6, N) the command applied over the previous period (command_variation)
     delay_buffer: np.ndarray  #: (D + 1, 6, N) ring buffer of commands
     plant: PlantParams      #: the episode's plant, one array (N,) per field
     d_offset: np.ndarray    #: (6, N) random disturbance: offset
@@ -154,6 +155,7 @@ class EnvScratch(NamedTuple):
     expert_ran: np.ndarray  #: (N,) bool: the expert's command is valid
     effort: np.ndarray      #: (N,) sum of squared actions
     smooth: np.ndarray      #: (N,) sum of squared normalised command changes
+    variation: np.ndarray   #: (N,) sum of |normalised change of the applied command| (command_variation)
     predicted: np.ndarray   #: (n_state, N) rotors, delay compensation: the state the expert acts on
     pred_held: np.ndarray   #: the predictor's plant scratch: held values, RK4 work, zero disturbance
     pred_work: RK4Work
@@ -367,6 +369,7 @@ def _reset_lane(cfg, lanes, out, b):
     for j in range(6):
         lanes.acc_prev[j, b] = 0.0
         lanes.action_prev[j, b] = 0.0
+        lanes.control_prev[j, b] = 0.0
         lanes.expert_u[j, b] = 0.0
         lanes.expert_acc[j, b] = 0.0
         out.control[b, j] = 0.0
@@ -555,6 +558,29 @@ def _delay_and_apply(data, reset, active, lo, hi):
 
 
 @jit
+def _command_variation(data, lo, hi):
+    """The reward's ``command_variation`` term of the stepped drones: the L1 change of the command
+    applied to the plant (``out.control``, after the delay and the rate loop) since the previous
+    period, channel j divided by ``cfg.control_scale[j]`` and clipped at SMOOTH_CLIP, summed over
+    the channels into ``scr.variation`` (0 on an episode's first step); the applied command is
+    kept in ``lanes.control_prev``. Skipped when the term's weight is 0 (``scr.variation`` is
+    then not read)."""
+    cfg, lanes, out, scr = data.config, data.lanes, data.outputs, data.scratch
+    if cfg.reward.command_variation == 0.0:
+        return
+    for b in range(*lane_range(lo, hi)):
+        if not scr.stepped[b]:
+            continue
+        total = 0.0
+        for j in range(cfg.control_scale.shape[0]):
+            u = out.control[b, j]
+            if lanes.step[b] > 0:
+                total += _clip(abs(u - lanes.control_prev[j, b]) / cfg.control_scale[j], SMOOTH_CLIP)
+            lanes.control_prev[j, b] = u
+        scr.variation[b] = total
+
+
+@jit
 def _after_plant(data, reset, active, lo, hi):
     """Phase 2 of the stepped drones, after the plant: divergence (back to the last state),
     the step count, the safe box, the reward's error terms and the reward (the measurement
@@ -609,6 +635,10 @@ def _after_plant(data, reset, active, lo, hi):
                                 - w.attitude * math.sqrt(rows[r.ATTITUDE, b])
                                 - w.velocity * math.sqrt(rows[r.VELOCITY, b]) - w.effort * scr.effort[b] / n_act
                                 - w.smoothness * scr.smooth[b] / n_act)
+    if w.command_variation != 0.0:
+        n_control = float(cfg.control_scale.shape[0])
+        for b in range(*lane_range(lo, hi)):
+            rows[r.REWARD, b] -= w.command_variation * scr.variation[b] / n_control
     if cfg.rotors and w.saturation != 0.0:  # the applied command's saturation flag (quad_env.rotors.allocate_lane)
         saturated = scr.command[SATURATED]
         for b in range(*lane_range(lo, hi)):
@@ -1059,6 +1089,7 @@ def env_block(data, reset, active, action, lo, hi, clock):
         if not scr.stepped[b]:
             for j in range(6):
                 scr.command[j, b] = 0.0
+    _command_variation(data, lo, hi)
     clock_tick(clock, 1)
     _disturbances(data, scr.stepped, lo, hi)
     clock_tick(clock, 2)

@@ -56,15 +56,22 @@ class QuadTrackingEnv(QuadEnvBase):
         r = w_alive - w_position ||eps_xyz|| - w_attitude ||eps_angles|| - w_velocity ||eps'||
             - w_effort mean(a^2) - w_smoothness mean(((a_cmd,k - a_cmd,k-1) / smoothness_scale)^2)
             - w_divergence [terminated] - w_saturation [rotor command saturated]
+            - w_command_variation mean(|u_k - u_k-1| / control_scale)
 
     Each error is clipped to the safe box (eps' to twice the speed and rate limits) and
     each normalised change of commanded acceleration to [-10, 10], so with the default
     safe box r >= w_alive - 5.2 w_position - 2.1 w_attitude - 187 w_velocity - w_effort
-    - 100 w_smoothness - w_divergence - w_saturation. Default weights
+    - 100 w_smoothness - w_divergence - w_saturation - 10 w_command_variation. Default weights
     (``reward_weights``): alive 1, position 1 /m, attitude 0.25 /rad, velocity 0,
     effort 0.01, smoothness 0.01 (``smoothness_scale`` 10 m/s^2 or rad/s^2), divergence 100,
     saturation 0 (rotor plant only: the applied rotor command was cut by the allocation,
-    the flag of :func:`quad_env.rotors.allocate_lane`).
+    the flag of :func:`quad_env.rotors.allocate_lane`), command_variation 0 (the L1 change of
+    the command applied to the plant, ``info["control"]``, since the previous step, each entry
+    over its ``control_scale``: w_max on the rotor plant, so the change of the normalised rotor
+    command; ``smoothness_scale`` times m or J_x, J_y, J_z on model (5); clipped to 10 and 0
+    on an episode's first step; :func:`quad_env.envs.core.control_scale`). The chattering
+    index that evaluation reports is the same total variation over time, so this is the term
+    that pays for it directly.
 
     ## Starting State
 
