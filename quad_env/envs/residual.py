@@ -50,8 +50,9 @@ class QuadTrackingResidualEnv(QuadEnvBase):
 
     As ``QuadTracking-v0``: alive bonus minus tracking error, effort (of the residual
     action), smoothness (change of the TOTAL commanded acceleration, expert plus
-    residual, so the agent is paid for removing the expert's chattering) and a
-    divergence penalty; weights ``reward_weights``.
+    residual, so the agent is paid for removing the expert's chattering), the change of the
+    command applied to the plant (``command_variation``, default weight 0; the rotor
+    benchmark's residual trains with it) and a divergence penalty; weights ``reward_weights``.
 
     ## Starting State, Episode End
 
