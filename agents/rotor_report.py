@@ -5,7 +5,8 @@ the two ``quadtrack sweep`` folders (the residual on ``QuadRotorResidualBenchmar
 ``QuadTracking-v0`` with the same preset) on held-out episodes with the baselines
 (:func:`agents.evaluate.evaluate_models`), and writes ``docs/data/rotor_benchmark_evaluation.json``
 (the evaluation, the two sweeps' ``summary.json`` trials and the command) and the learning-curve
-figure. :func:`markdown` renders the block ``rotor-benchmark-results`` of docs/RESIDUAL_RL.md,
+figure (with ``--pure-from`` pure RL's results are carried over from an earlier report instead,
+:func:`carry_pure_rl`). :func:`markdown` renders the block ``rotor-benchmark-results`` of docs/RESIDUAL_RL.md,
 with the issue's targets judged from the numbers (:func:`verdicts`).
 """
 
@@ -26,6 +27,24 @@ RMSE_CI_UPPER = -0.10        #: the upper end of its 95 % interval, at most
 CHATTERING_LIMIT = 0.05      #: relative change of the chattering, at most
 MAX_STEPS = 300_000          #: training budget per seed
 MAX_WALL = 45 * 60           #: seconds per seed
+
+
+def carry_pure_rl(evaluation: dict, earlier: dict) -> dict:
+    """``evaluation`` (of the residual and the baselines, without pure RL) with pure RL's held-out
+    results taken from ``earlier``, an earlier report's JSON (``--pure-from`` of
+    scripts/rotor_benchmark_report.py: pure RL flies its own environment, which a new residual
+    does not change). Both must be on the same held-out episodes: a different episode count is
+    a ValueError, and so is an ``evaluation`` that has pure RL already or an ``earlier`` without it."""
+    before = earlier["evaluation"]
+    if before["episodes"] != evaluation["episodes"]:
+        raise ValueError(f"the earlier report has {before['episodes']} episodes, this one {evaluation['episodes']}")
+    if "pure_rl" in evaluation["policies"] or "pure_rl_per_seed" in evaluation:
+        raise ValueError("this evaluation flew pure RL already")
+    if "pure_rl" not in before["policies"] or "pure_rl_per_seed" not in before:
+        raise ValueError("the earlier report has no pure-RL results")
+    out = {**evaluation, "policies": {**evaluation["policies"], "pure_rl": before["policies"]["pure_rl"]}}
+    out["pure_rl_per_seed"] = before["pure_rl_per_seed"]
+    return out
 
 
 def verdicts(data: dict) -> list[tuple[str, str, str]]:

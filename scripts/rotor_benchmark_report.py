@@ -65,12 +65,11 @@ res = models(args.residual_sweep)
 spec = res[0][1]
 if args.pure_from:
     earlier = json.loads(Path(args.pure_from).read_text())
-    if earlier["evaluation"]["episodes"] != args.episodes:
+    if earlier["evaluation"]["episodes"] != args.episodes:  # (before the evaluation, which takes minutes)
         sys.exit(f"error: {args.pure_from} has {earlier['evaluation']['episodes']} episodes, not {args.episodes}")
-    evaluation = evaluate_models(spec.env_id, spec.env_kwargs, [m for m, _ in res], episodes=args.episodes,
-                                 baselines=("lowpass", "geometric"))
-    evaluation["policies"]["pure_rl"] = earlier["evaluation"]["policies"]["pure_rl"]
-    evaluation["pure_rl_per_seed"] = earlier["evaluation"]["pure_rl_per_seed"]
+    evaluation = rotor_report.carry_pure_rl(
+        evaluate_models(spec.env_id, spec.env_kwargs, [m for m, _ in res], episodes=args.episodes,
+                        baselines=("lowpass", "geometric")), earlier)
 else:
     pure = models(args.pure_sweep)
     evaluation = evaluate_models(spec.env_id, spec.env_kwargs, [m for m, _ in res], episodes=args.episodes,

@@ -194,3 +194,31 @@ def test_geometric_study_block_says_when_nothing_qualifies(tmp_path, monkeypatch
     text = rotor_geometric.markdown()
     assert "The selected one is 2 / 16 / 20" in text and "it loses 100% (the expert 0%)" in text
     assert "there is no paired comparison" in text
+
+
+def test_carry_pure_rl_takes_pure_rl_from_an_earlier_report_on_the_same_episodes_only():
+    """scripts/rotor_benchmark_report.py --pure-from: pure RL's policy row and per-seed rows come
+    from the earlier report unchanged, the residual's and the baselines' from the new evaluation;
+    a different episode count, an evaluation with pure RL already, or an earlier report without
+    it are errors."""
+    from agents.rotor_report import carry_pure_rl
+
+    earlier = {"evaluation": {"episodes": 50,
+                              "policies": {"expert": {"rmse": 1.0}, "residual": {"rmse": 0.5},
+                                           "pure_rl": {"rmse": 9.0}},
+                              "pure_rl_per_seed": [{"seed": 0, "pure_rl": {"rmse": 9.0}}]}}
+    new = {"episodes": 50, "policies": {"expert": {"rmse": 1.0}, "residual": {"rmse": 0.4}},
+           "relative_change": {"rmse": {"mean": -0.6}}}
+    out = carry_pure_rl(new, earlier)
+    assert out["policies"]["residual"] == {"rmse": 0.4} and out["relative_change"] == new["relative_change"]
+    assert out["policies"]["pure_rl"] == {"rmse": 9.0}
+    assert out["pure_rl_per_seed"] == earlier["evaluation"]["pure_rl_per_seed"]
+    assert "pure_rl" not in new["policies"]  # (the new evaluation is not changed in place)
+    with pytest.raises(ValueError, match="episodes"):
+        carry_pure_rl({**new, "episodes": 20}, earlier)
+    with pytest.raises(ValueError, match="already"):
+        carry_pure_rl(out, earlier)
+    bare = copy.deepcopy(earlier)
+    del bare["evaluation"]["policies"]["pure_rl"]
+    with pytest.raises(ValueError, match="no pure-RL"):
+        carry_pure_rl(new, bare)
