@@ -78,8 +78,10 @@ def plot_sweep_curves(sweep_dir, out, title=None) -> Path:
             ax = axes[0, k]
             for run in entry["runs"][key]:
                 ax.plot(entry["steps"], run, color=color, alpha=0.25, linewidth=0.8)
+            seeds = f"mean of {entry['seeds']} seed{'s' if entry['seeds'] != 1 else ''}"
+            # (a sweep over seeds alone has one configuration, described as "-": the legend says the seeds)
             ax.plot(entry["steps"], entry["mean"][key], color=color, linewidth=2,
-                    label=f"{entry['label']} (mean of {entry['seeds']} seed{'s' if entry['seeds'] != 1 else ''})")
+                    label=seeds if entry["label"] == "-" else f"{entry['label']} ({seeds})")
             if entry["seeds"] > 1:
                 ax.fill_between(entry["steps"], entry["lo"][key], entry["hi"][key], color=color, alpha=0.2)
             ax.set_xlabel("environment steps")
