@@ -67,16 +67,15 @@ if args.pure_from:
     earlier = json.loads(Path(args.pure_from).read_text())
     if earlier["evaluation"]["episodes"] != args.episodes:  # (before the evaluation, which takes minutes)
         sys.exit(f"error: {args.pure_from} has {earlier['evaluation']['episodes']} episodes, not {args.episodes}")
-    evaluation = rotor_report.carry_pure_rl(
-        evaluate_models(spec.env_id, spec.env_kwargs, [m for m, _ in res], episodes=args.episodes,
-                        baselines=("lowpass", "geometric")), earlier)
+    pure_args = {}
 else:
     pure = models(args.pure_sweep)
-    evaluation = evaluate_models(spec.env_id, spec.env_kwargs, [m for m, _ in res], episodes=args.episodes,
-                                 pure_rl=[m for m, _ in pure], pure_rl_env_id=pure[0][1].env_id,
-                                 pure_rl_kwargs=pure_rl_env_kwargs(spec.env_id, spec.env_kwargs,
-                                                                   pure[0][1].env_kwargs),
-                                 baselines=("lowpass", "geometric"))
+    pure_args = {"pure_rl": [m for m, _ in pure], "pure_rl_env_id": pure[0][1].env_id,
+                 "pure_rl_kwargs": pure_rl_env_kwargs(spec.env_id, spec.env_kwargs, pure[0][1].env_kwargs)}
+evaluation = evaluate_models(spec.env_id, spec.env_kwargs, [m for m, _ in res], episodes=args.episodes,
+                             baselines=("lowpass", "geometric"), **pure_args)
+if args.pure_from:
+    evaluation = rotor_report.carry_pure_rl(evaluation, earlier)
 
 
 def sweep_rows(sweep):
