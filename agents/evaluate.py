@@ -275,6 +275,10 @@ def evaluate_models(env_id: str, env_kwargs: dict, models: list, *, episodes: in
         the same against each baseline of ``baselines`` (:mod:`agents.baselines`);
     ``"per_seed"``
         per model: its seed, path, summary and relative change to the expert;
+    ``"largest_rmse_change"``
+        the (model, episode) pair of ``relative_change["rmse"]`` with the largest change:
+        ``{"label": [training seed, episode seed], "treatment", "baseline", "change",
+        "mean_without"}`` (:func:`agents.stats.largest_relative_change`);
     ``"pure_rl_per_seed"``
         per pure-RL model: its seed, path and summary;
     ``"lowpass"``
@@ -284,7 +288,7 @@ def evaluate_models(env_id: str, env_kwargs: dict, models: list, *, episodes: in
         ``geometric_gains``, e.g. :func:`agents.baselines.tune_geometric`'s).
     """
     from agents.baselines import geometric_env_kwargs, lowpass_factory, tune_lowpass
-    from agents.stats import paired_relative_change
+    from agents.stats import largest_relative_change, paired_relative_change
 
     seeds = held_out_seeds(seed, episodes)
     expert_eps, dt = evaluate_policy_on(env_id, env_kwargs, seeds, lambda env: zero_policy(env.action_space))
@@ -312,6 +316,9 @@ def evaluate_models(env_id: str, env_kwargs: dict, models: list, *, episodes: in
             k: paired_relative_change(_column(residual_rows, k), _column(expert_rows, k) * len(models),
                                       groups=paired_groups) for k in PAIRED_KEYS}
         result["per_seed"] = per_seed
+        result["largest_rmse_change"] = largest_relative_change(  # (training seed, episode seed) of the pair
+            _column(residual_rows, "rmse"), _column(expert_rows, "rmse") * len(models),
+            [(g, s) for g in labels for s in seeds])
     if pure_rl:
         kwargs = pure_rl_env_kwargs(env_id, env_kwargs) if pure_rl_kwargs is None else pure_rl_kwargs
         pure_sets = [fly(m, pure_rl_env_id, kwargs) for m in pure_rl]

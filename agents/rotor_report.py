@@ -144,13 +144,19 @@ def _summary_sentence(ev: dict) -> str:
     parts = []
     if rc.get("mean") is not None:
         word = "lower" if rc["mean"] < 0 else "higher"
-        parts.append(f"Pooled over the seeds, the residual's tail RMSE is {abs(rc['mean']):.0%} {word} than the "
+        parts.append(f"Pooled over the seeds, the residual's tail RMSE is {abs(rc['mean']):.1%} {word} than the "
                      f"expert's on the episodes both fly")
     parts.append(f"it diverges in {pol['residual']['diverged_share']:.0%} of the episodes against the expert's "
                  f"{pol['expert']['diverged_share']:.0%}")
     unchanged = [r["seed"] for r in ev.get("per_seed", [])
                  if r["relative_change"]["rmse"].get("std") == 0.0 and r["relative_change"]["rmse"]["mean"] == 0.0]
     text = "; ".join(parts) + "."
+    big = ev.get("largest_rmse_change")
+    if big is not None and big.get("mean_without") is not None:
+        seed, episode = big["label"]
+        text += (f" The pair that changes most: seed {seed}'s residual on episode {episode:,}, a tail RMSE of "
+                 f"{big['treatment']:.3g} m against the expert's {big['baseline']:.3g} m ({big['change']:+.0%}); "
+                 f"without that one pair the mean change would be {big['mean_without']:+.1%}.")
     if unchanged:
         text += (f" {len(unchanged)} of {len(ev['per_seed'])} seeds ({', '.join(map(str, unchanged))}) never beat "
                  "the untrained zero residual in their evaluations during training, so their selected model is "

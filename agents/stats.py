@@ -177,6 +177,28 @@ def paired_relative_change(treatment, baseline, *, groups=None, n_boot: int = N_
     return out
 
 
+def largest_relative_change(treatment, baseline, labels) -> dict | None:
+    """The pair of :func:`paired_relative_change`'s with the largest ``treatment / baseline - 1``
+    and what the mean over the pairs would be without it (how much one episode moves the mean):
+    ``{"label", "treatment", "baseline", "change", "mean_without"}``, ``label`` the pair's entry
+    of ``labels`` (e.g. (training seed, episode seed)); None when no pair is left. Pairs are
+    dropped as there (a missing value or a zero baseline)."""
+    t = np.array([np.nan if v is None else v for v in treatment], dtype=np.float64)
+    b = np.array([np.nan if v is None else v for v in baseline], dtype=np.float64)
+    if not t.shape == b.shape == (len(labels),):
+        raise ValueError(f"{t.size} treatment values, {b.size} baseline values and {len(labels)} labels")
+    ok = np.flatnonzero(np.isfinite(t) & np.isfinite(b) & (b != 0))
+    if ok.size == 0:
+        return None
+    change = t[ok] / b[ok] - 1.0
+    k = int(np.argmax(change))
+    rest = np.delete(change, k)
+    i = int(ok[k])
+    return {"label": list(labels[i]) if isinstance(labels[i], tuple) else labels[i], "treatment": float(t[i]),
+            "baseline": float(b[i]), "change": float(change[k]),
+            "mean_without": float(rest.mean()) if rest.size else None}
+
+
 def format_change(r: dict | None, pairs: bool = True) -> str:
     """A relative change of :func:`paired_relative_change` as the docs write it: mean [95 %
     interval] and, with ``pairs`` (where ``r`` counts them), its number of pairs, e.g.

@@ -52,6 +52,9 @@ def test_a_harmful_residual_shows_a_positive_relative_change():
     res = evaluate_models(ENV, {"duration": 2.0, "residual_scale": 10.0}, models, episodes=3, seed=1_000_000)
     rc = res["relative_change"]["rmse"]
     assert rc["mean"] > 0.5 and rc["ci95"][0] > 0.0  # pushing up at 10 m/s^2 all the time: much worse
+    big = res["largest_rmse_change"]  # one of the flown pairs, its change at least the mean
+    assert big["label"][0] == 0 and big["label"][1] in range(1_000_000, 1_000_003) and big["change"] >= rc["mean"]
+    assert big["change"] == pytest.approx(big["treatment"] / big["baseline"] - 1.0)
 
 
 def test_lowpass_filters_the_expert_command():

@@ -72,6 +72,21 @@ def test_paired_relative_change():
         paired_relative_change([1.0], [1.0, 2.0])
 
 
+def test_largest_relative_change_names_the_pair_and_the_mean_without_it():
+    from agents.stats import largest_relative_change
+
+    base = [1.0, 2.0, 4.0, None, 5.0, 0.0]
+    treat = [0.75, 3.0, 3.0, 1.0, None, 1.0]
+    labels = [(0, 10), (0, 11), (0, 12), (1, 10), (1, 11), (1, 12)]
+    big = largest_relative_change(treat, base, labels)
+    assert big["label"] == [0, 11] and big["treatment"] == 3.0 and big["baseline"] == 2.0
+    assert big["change"] == pytest.approx(0.5) and big["mean_without"] == pytest.approx(-0.25)
+    assert largest_relative_change([None], [1.0], [(0, 1)]) is None
+    assert largest_relative_change([2.0], [1.0], [(0, 1)])["mean_without"] is None
+    with pytest.raises(ValueError):
+        largest_relative_change([1.0], [1.0], [(0, 1), (0, 2)])
+
+
 def test_format_change_writes_a_paired_change_as_the_docs_quote_it():
     from agents.stats import format_change
 

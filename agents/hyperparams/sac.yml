@@ -68,7 +68,7 @@ QuadResidualBenchmark-v0: &residual
 # The budget of every seed is 100k steps (the issue allows 300k).
 QuadRotorResidualBenchmark-v0:
   <<: *residual
-  n_timesteps: !!float 1e5
+  n_timesteps: !!float 2e5
   gamma: 0.98
   env_kwargs:
     residual_filter: 0.95
