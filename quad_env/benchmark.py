@@ -14,7 +14,10 @@ delta = 0, the RK4 plant with one substep, control period dt = 1 ms, run through
   paper's initial state with a seeded perturbation, so they do not all follow one path.
 * ``implicit_batch``: the same loop with ``ARPTNSMC(discretization="implicit")``
   (:mod:`controllers.implicit`) at N = 4096, over the same horizon as the explicit
-  ``batch`` entry of that N (so that both spend the same share of the run in the transient).
+  ``batch`` entry of that N (so that both spend the same share of the run in the transient),
+  in :data:`IMPLICIT_ROUNDS` rounds alternating with the explicit loop (``"rounds"``,
+  ``"explicit_rounds"``); ``"ratio"`` is the median of the rounds' paired ratios
+  implicit / explicit (:func:`paired_ratio`), the README's verdict.
 
 * ``rotor_batch``: the same for the rotor plant (:mod:`quad_env.rotors`, crazyflie,
   tau_m = 0.02 s, T/W 2.5) under the cascade ARPTNSMC with its default (explicit)
@@ -99,6 +102,8 @@ PEER_STEPS = {1: 250_000, 64: 20_000, 1024: 2_500, 4096: 700, 16384: 160}
 PEER_REPEATS = 5
 #: Rounds at each N of ``quadtrack bench --peer-python``: the closed loop, then the peer, in turn.
 PEER_ROUNDS = 3
+#: Rounds of the implicit loop's measurement, each the explicit loop then the implicit one.
+IMPLICIT_ROUNDS = 3
 
 
 def paired_ratio(numerators, denominators) -> float:
@@ -180,10 +185,13 @@ def readme_table() -> str:
     elif "peer" in r:
         rows.append(("crazyflow, same run", r["peer"].get("error", "not measured"), "closed loop ≥ 2 × crazyflow"))
     for entry in r.get("implicit_batch", []):
-        ratio = entry["drone_steps_per_s"] / batch.get(int(entry["n"]), float("nan"))
+        if "ratio" in entry:  # the median of the paired ratios of rounds alternating with the explicit loop
+            ratio, how = entry["ratio"], f" (median of {len(entry['rounds'])} rounds alternating with it)"
+        else:  # (the data of earlier runs: against the batch row)
+            ratio, how = entry["drone_steps_per_s"] / batch.get(int(entry["n"]), float("nan")), ""
         rows.append((f"closed loop, implicit ARPTNSMC, {entry['n']} drones (same horizon)",
-                     f"{rate(entry['drone_steps_per_s'])} drone-steps/s ({ratio:.2f} of explicit)",
-                     f"≥ 0.5 of explicit: {verdict(ratio, 0.5)}"))
+                     f"{rate(entry['drone_steps_per_s'])} drone-steps/s ({ratio:.3f} of explicit)",
+                     f"≥ 0.5 of explicit{how}: {verdict(ratio, 0.5)}"))
     for entry in r.get("rotor_batch", []):
         rows.append((f"rotor plant, cascade ARPTNSMC, {entry['n']} drones (dt = 2 ms)",
                      rate(entry["drone_steps_per_s"]) + " drone-steps/s",
@@ -517,9 +525,16 @@ def run_benchmarks(quick: bool = False, batch_sizes=DEFAULT_BATCH_SIZES,
                 entry["rounds"] = theirs
                 entry["ratio"] = paired_ratio(ours, theirs)
             peer_batch.append(entry)
-    implicit = [{"n": int(n), "drone_steps_per_s": measure(int(n), repeats=repeats, discretization="implicit",
-                                                            steps=horizon.get(int(n)), target_seconds=target)[0]}
-                for n in IMPLICIT_BATCH_SIZES]
+    implicit = []
+    for n in IMPLICIT_BATCH_SIZES:  # in rounds alternating with the explicit loop over the same horizon
+        ours_implicit, ours_explicit = [], []
+        for _ in range(1 if quick else IMPLICIT_ROUNDS):
+            ours_explicit.append(measure(int(n), repeats=repeats, steps=horizon.get(int(n)), target_seconds=target)[0])
+            ours_implicit.append(measure(int(n), repeats=repeats, discretization="implicit",
+                                         steps=horizon.get(int(n)), target_seconds=target)[0])
+        implicit.append({"n": int(n), "drone_steps_per_s": statistics.median(ours_implicit),
+                         "rounds": ours_implicit, "explicit_rounds": ours_explicit,
+                         "ratio": paired_ratio(ours_implicit, ours_explicit)})
     rotor_batch = [{"n": int(n), "drone_steps_per_s": drone_steps_per_second(int(n), target_seconds=target,
                                                                               repeats=repeats, rotors=True)}
                    for n in rotor_batch_sizes]

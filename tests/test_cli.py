@@ -300,6 +300,51 @@ def test_bench_measures_the_peer_right_after_the_closed_loop_at_each_size(monkey
     assert "peer_batch" not in bench.run_benchmarks(quick=True, batch_sizes=(64,), rotor_batch_sizes=())
 
 
+def test_bench_alternates_the_implicit_loop_with_the_explicit_one_and_judges_the_paired_ratio(monkeypatch,
+                                                                                                tmp_path):
+    """The implicit loop's rate is measured in IMPLICIT_ROUNDS rounds, each the explicit loop
+    (same N, same horizon) then the implicit one; the verdict is the median of the rounds'
+    paired ratios, not the implicit median over the explicit batch row of minutes before."""
+    import quad_env.benchmark as bench
+    import quad_env.docblocks
+
+    order = []
+    rates = {"explicit": iter([4.0e6, 6.0e6, 5.0e6]), "implicit": iter([2.4e6, 3.6e6, 2.0e6])}
+    monkeypatch.setattr(bench, "drone_steps_per_second", lambda n, **kw: 1.0)
+    monkeypatch.setattr(bench, "peak_memory_mb", lambda: 1.0)
+
+    def fake_measure(n, **kw):
+        if n != 4096:
+            return 1.0, 10
+        kind = kw.get("discretization", "explicit")
+        order.append(kind)
+        return next(rates[kind]), 10
+
+    monkeypatch.setattr(bench, "measure", fake_measure)
+    out = bench.run_benchmarks(quick=False, batch_sizes=(64,), rotor_batch_sizes=())
+    assert bench.IMPLICIT_ROUNDS == 3 and order == ["explicit", "implicit"] * 3
+    (entry,) = out["implicit_batch"]
+    assert entry["drone_steps_per_s"] == 2.4e6 and entry["explicit_rounds"] == [4.0e6, 6.0e6, 5.0e6]
+    assert entry["ratio"] == pytest.approx(0.6)  # median of 0.6, 0.6, 0.4; 2.4 M / 5 M would say 0.48
+    data = {"single_drone_steps_per_s": 3.0e5, "batch": [{"n": 4096, "drone_steps_per_s": 5.0e6}],
+            "implicit_batch": out["implicit_batch"], "peak_memory_mb": 1.0}
+    (tmp_path / "docs" / "data").mkdir(parents=True)
+    (tmp_path / "docs" / "data" / "bench.json").write_text(json.dumps(data))
+    monkeypatch.setattr(quad_env.docblocks, "ROOT", tmp_path)
+    table = bench.readme_table()
+    assert "(0.600 of explicit) | ≥ 0.5 of explicit (median of 3 rounds alternating with it): met" in table
+    entry["ratio"] = 0.49
+    (tmp_path / "docs" / "data" / "bench.json").write_text(json.dumps(data))
+    assert "≥ 0.5 of explicit (median of 3 rounds alternating with it): **not met**" in bench.readme_table()
+    del entry["ratio"]  # the data of earlier runs: against the batch row
+    (tmp_path / "docs" / "data" / "bench.json").write_text(json.dumps(data))
+    assert "(0.480 of explicit) | ≥ 0.5 of explicit: **not met**" in bench.readme_table()
+    order.clear()
+    rates = {"explicit": iter([1.0]), "implicit": iter([1.0])}
+    bench.run_benchmarks(quick=True, batch_sizes=(64,), rotor_batch_sizes=())
+    assert order == ["explicit", "implicit"]  # a quick run: one round
+
+
 def test_bench_alternates_rounds_with_the_peer_and_judges_the_median_paired_ratio(capsys, monkeypatch, tmp_path):
     """A full run with a peer measures the closed loop and the peer in turn, PEER_ROUNDS times
     at each N; the batch's rate is the median of its rounds, the verdict the median of the
@@ -322,6 +367,7 @@ def test_bench_alternates_rounds_with_the_peer_and_judges_the_median_paired_rati
         return next(ours), 10
 
     monkeypatch.setattr(bench, "measure", fake_measure)
+    monkeypatch.setattr(bench, "IMPLICIT_BATCH_SIZES", ())  # (its rounds: the next test)
     out = bench.run_benchmarks(quick=False, batch_sizes=(4096,), rotor_batch_sizes=(),
                                peer=lambda n: order.append("peer") or next(theirs))
     assert bench.PEER_ROUNDS == 3 and order == ["closed loop", "peer"] * 3
