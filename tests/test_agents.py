@@ -284,7 +284,8 @@ def test_evaluate_json_has_the_documented_fields(sac_run, capsys):
     code = main(["evaluate", "--model", model, "--episodes", "2", "--json", "--env-kwargs", "duration=1.0"])
     assert code == 0
     result = json.loads(capsys.readouterr().out)
-    assert set(result) == {"episodes", "policies", "relative_change", "per_seed"} and result["episodes"] == 2
+    assert set(result) == {"episodes", "policies", "relative_change", "per_seed", "largest_rmse_change"}
+    assert result["episodes"] == 2
     assert set(result["policies"]) == {"expert", "residual"}
     assert set(result["relative_change"]) == {"rmse", "chattering", "max_error"}
     assert {"mean", "ci95"} <= set(result["relative_change"]["rmse"]) and len(result["per_seed"]) == 1
