@@ -161,16 +161,22 @@ def _normal_quantile(p: float) -> float:
     return 0.5 * (lo + hi)
 
 
+def _pairs(treatment, baseline) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The two sides of paired values as float arrays (None: NaN) and the mask of the pairs kept:
+    both finite and a nonzero baseline. ValueError if the sides differ in length."""
+    t = np.array([np.nan if v is None else v for v in treatment], dtype=np.float64)
+    b = np.array([np.nan if v is None else v for v in baseline], dtype=np.float64)
+    if t.shape != b.shape:
+        raise ValueError(f"{t.size} treatment values for {b.size} baseline values")
+    return t, b, np.isfinite(t) & np.isfinite(b) & (b != 0)
+
+
 def paired_relative_change(treatment, baseline, *, groups=None, n_boot: int = N_BOOT,
                            seed: int = BOOTSTRAP_SEED) -> dict:
     """``treatment / baseline - 1`` per pair (e.g. residual vs. expert on the same episode),
     described as by :func:`describe` (so ``-0.25`` is 25 % lower). Pairs where either value is
     missing (a diverged episode) or the baseline is 0 are dropped; ``"pairs"`` counts the rest."""
-    t = np.array([np.nan if v is None else v for v in treatment], dtype=np.float64)
-    b = np.array([np.nan if v is None else v for v in baseline], dtype=np.float64)
-    if t.shape != b.shape:
-        raise ValueError(f"{t.size} treatment values for {b.size} baseline values")
-    ok = np.isfinite(t) & np.isfinite(b) & (b != 0)
+    t, b, ok = _pairs(treatment, baseline)
     labels = None if groups is None else np.asarray(groups).ravel()[ok]
     out = describe(t[ok] / b[ok] - 1.0, groups=labels, n_boot=n_boot, seed=seed)
     out["pairs"] = out.pop("n")
@@ -183,11 +189,10 @@ def largest_relative_change(treatment, baseline, labels) -> dict | None:
     ``{"label", "treatment", "baseline", "change", "mean_without"}``, ``label`` the pair's entry
     of ``labels`` (e.g. (training seed, episode seed)); None when no pair is left. Pairs are
     dropped as there (a missing value or a zero baseline)."""
-    t = np.array([np.nan if v is None else v for v in treatment], dtype=np.float64)
-    b = np.array([np.nan if v is None else v for v in baseline], dtype=np.float64)
-    if not t.shape == b.shape == (len(labels),):
-        raise ValueError(f"{t.size} treatment values, {b.size} baseline values and {len(labels)} labels")
-    ok = np.flatnonzero(np.isfinite(t) & np.isfinite(b) & (b != 0))
+    t, b, kept = _pairs(treatment, baseline)
+    if t.size != len(labels):
+        raise ValueError(f"{t.size} pairs and {len(labels)} labels")
+    ok = np.flatnonzero(kept)
     if ok.size == 0:
         return None
     change = t[ok] / b[ok] - 1.0
