@@ -985,6 +985,48 @@ def _grid_search(values: list):
     return tune.grid_search(values)
 
 
+def sweep_timesteps(spec: SweepSpec, sweep_dir) -> int:
+    """The most environment steps a trial of the sweep trains (``--timesteps``, or the YAML's)."""
+    return max((spec.train_config(t["config"], t["seed"], sweep_dir).timesteps
+                for t in expected_trials(spec, sweep_dir)), default=0)
+
+
+def extend_sweep(sweep_dir, timesteps: int) -> list[str]:
+    """Train the sweep in ``sweep_dir`` for longer: ``timesteps`` steps per trial from now on.
+
+    ``sweep.json`` records the new budget (its ``"extended"`` list keeps each earlier one, and its
+    command is the new budget's), and every trial that finished with fewer steps is made
+    unfinished again: its ``heldout.json`` is renamed ``heldout-<steps>.json`` (kept). A
+    ``--resume`` then continues each such trial from its last checkpoint, as ``quadtrack train
+    --resume --timesteps`` does (``agents.train``: the model, its optimiser and replay buffer,
+    the evaluation history; fresh training episodes), selects its model over the whole
+    evaluation history and evaluates it on the held-out episodes again. Returns the names of
+    the trials made unfinished. Raises a one-line ValueError if ``timesteps`` is not above the
+    sweep's budget.
+    """
+    sweep_dir = Path(sweep_dir)
+    spec = SweepSpec.load(sweep_dir)
+    budget = sweep_timesteps(spec, sweep_dir)
+    if int(timesteps) <= budget:
+        raise ValueError(f"the sweep trains {budget:,} steps per trial; give --timesteps above that "
+                         f"to train it for longer")
+    record = json.loads((sweep_dir / SPEC_FILE).read_text())
+    record.setdefault("extended", []).append({"time": time.time(), "timesteps_before": spec.timesteps,
+                                              "command_before": record.get("command")})
+    spec.timesteps = int(timesteps)
+    record["spec"] = spec.to_dict()
+    record["command"] = spec.command_line()
+    _write_json(sweep_dir / SPEC_FILE, record)
+    reopened = []
+    for trial in expected_trials(spec, sweep_dir):
+        folder = sweep_dir / TRIALS_DIR / trial["name"]
+        done = _read_json(folder / FINISHED_FILE)
+        if done is not None and int(done.get("steps", 0)) < spec.timesteps:
+            os.replace(folder / FINISHED_FILE, folder / f"heldout-{int(done.get('steps', 0))}.json")
+            reopened.append(trial["name"])
+    return reopened
+
+
 def create_sweep(sweep_dir, spec: SweepSpec, extra: dict | None = None) -> Path:
     """Write ``sweep.json`` into a new sweep folder (refused if the folder already holds a sweep)."""
     sweep_dir = Path(sweep_dir)

@@ -24,6 +24,7 @@ from agents.sweep import (  # noqa: E402
     SweepSpec,
     config_id,
     create_sweep,
+    extend_sweep,
     parse_grid,
     parse_space,
     read_attempts,
@@ -215,6 +216,43 @@ def test_trial_states_fresh_finished_trained_never_checkpointed(tmp_path):
     run_trial(sweep, other, 0)
     assert [a["mode"] for a in read_attempts(stale)] == ["fresh"] and (stale / "heldout.json").exists()
     assert config_id(config) != config_id(other)
+
+
+def test_a_finished_sweep_trains_for_longer(tmp_path, capsys, nothing_starts):
+    """``--resume --timesteps N`` above the sweep's budget continues the finished trials from their
+    last checkpoint, with the evaluation history, and evaluates them again."""
+    from agents.train import read_evaluations
+
+    spec = SweepSpec(algo="sac", env_id="QuadTrackingResidual-v0",
+                     env_kwargs={"preset": "residual-benchmark", "duration": 1.0}, seeds=[0],
+                     hyperparams={"learning_starts": 100, "batch_size": 32, "buffer_size": 2000}, timesteps=200,
+                     n_envs=2, eval_freq=100, checkpoint_freq=100, train_eval_episodes=1, eval_episodes=2)
+    sweep = tmp_path / "sweep"
+    create_sweep(sweep, spec)
+    folder = sweep / "trials" / trial_name({}, 0)
+    first = run_trial(sweep, {}, 0)
+    assert first["steps"] == 200
+    # not above the budget: refused, one line, nothing changed
+    for steps in ("200", "150"):
+        rc, _, err = run_cli(capsys, "sweep", "--resume", "--timesteps", steps, "--out", str(sweep))
+        assert rc == 2 and "above" in err and err.count("\n") == 1, err
+    assert (folder / "heldout.json").exists() and "extended" not in json.loads((sweep / "sweep.json").read_text())
+    with pytest.raises(ValueError, match="above"):
+        extend_sweep(sweep, 200)
+    # above it: the trial is unfinished again, its held-out result kept under the old budget's name
+    assert extend_sweep(sweep, 400) == [folder.name]
+    record = json.loads((sweep / "sweep.json").read_text())
+    assert record["spec"]["timesteps"] == 400 and "--timesteps 400" in record["command"]
+    assert record["extended"][0]["timesteps_before"] == 200 and "--timesteps 200" in record["extended"][0][
+        "command_before"]
+    assert not (folder / "heldout.json").exists()
+    assert json.loads((folder / "heldout-200.json").read_text()) == first
+    again = run_trial(sweep, {}, 0)
+    assert [a["mode"] for a in read_attempts(folder)] == ["fresh", "resume"]
+    assert read_attempts(folder)[1]["steps_at_start"] == 200
+    assert again["steps"] == 400 and json.loads((folder / "checkpoints" / "latest.json").read_text())["steps"] == 400
+    assert [row["steps"] for row in read_evaluations(folder / "evaluations.csv")] == [0, 100, 200, 300, 400]
+    assert run_trial(sweep, {}, 0) == again  # finished at the new budget
 
 
 # --------------------------------------------------------------------------------------

@@ -7,6 +7,7 @@ Examples::
     quadtrack sweep --algo sac --seeds 0 100 --grid learning_rate=1e-4,3e-4 batch_size=64,256 --out runs/grid
     quadtrack sweep --algo sac --seeds 0 100 --search optuna --trials 20 --space space.yml --out runs/tpe
     quadtrack sweep --resume --out runs/grid            # after Ctrl-C or a kill
+    quadtrack sweep --resume --timesteps 300000 --out runs/sweep-sac   # train every trial for longer
 
 Each trial is one ``quadtrack train`` run (same code path, run folder, checkpoints) in
 ``DIR/trials/<config id>-seed<seed>/``, then an evaluation of its model on held-out episodes
@@ -60,7 +61,8 @@ def add_parser(subparsers):
     p.add_argument("--out", required=True, help="sweep folder DIR")
     p.add_argument("--resume", action="store_true",
                    help="continue the sweep in --out (finished trials are kept; its checkpoints are "
-                        "unpickled: only sweeps you trust)")
+                        "unpickled: only sweeps you trust); with --timesteps above the sweep's, every trial "
+                        "continues from its last checkpoint to that many steps and is evaluated again")
     p.add_argument("--address", default=None, help="a running Ray cluster (HOST:PORT, ray://HOST:PORT, auto)")
     p.add_argument("--num-cpus", type=int, default=None, help="CPUs of the local Ray (default: all of this machine)")
     p.add_argument("--cpus-per-trial", type=int, default=1,
@@ -117,8 +119,10 @@ def run(args) -> int:
         SPEC_FILE,
         SweepSpec,
         create_sweep,
+        extend_sweep,
         format_summary,
         run_sweep,
+        sweep_timesteps,
         training_seed_overlaps,
         validate_spec,
         work_left,
@@ -137,12 +141,18 @@ def run(args) -> int:
     if args.address and args.num_cpus:
         raise UserError("--num-cpus sets the local Ray's CPUs; a cluster given with --address has its own")
     if args.resume:
-        given = [f"--{name.replace('_', '-')}" for name in DEFINITION if getattr(args, name) is not None]
+        given = [f"--{name.replace('_', '-')}" for name in DEFINITION
+                 if getattr(args, name) is not None and name != "timesteps"]
         if given:
             raise UserError(f"--resume continues the sweep defined in {out / SPEC_FILE}; "
                             f"drop {', '.join(given)}")
         with user_input():
             spec = SweepSpec.load(out)
+            if args.timesteps is not None:  # train for longer: the finished trials are continued
+                budget = sweep_timesteps(spec, out)
+                if args.timesteps <= budget:
+                    raise UserError(f"the sweep trains {budget:,} steps per trial; give --timesteps above "
+                                    f"that to train it for longer")
     else:
         with user_input():
             spec = spec_from_args(args)
@@ -167,6 +177,11 @@ def run(args) -> int:
     # 2. The sweep folder, then Ray (only if a trial is left to run).
     if not args.resume:
         create_sweep(out, spec)
+    elif args.timesteps is not None:
+        reopened = extend_sweep(out, args.timesteps)
+        spec = SweepSpec.load(out)
+        print(f"quadtrack sweep: {len(reopened)} finished trial(s) continue to {args.timesteps:,} steps "
+              f"(their held-out results kept as heldout-<steps>.json)", file=sys.stderr)
     out = out.resolve()
     interrupted = False
     if work_left(spec, out):
