@@ -65,7 +65,9 @@ QuadResidualBenchmark-v0: &residual
 # A term on those themselves, command_variation (the L1 change of the applied, normalised rotor
 # commands per step), took the seed-0 pilot below the expert's chattering at weight 30 with the
 # RMSE cut kept (150 cut the RMSE less): hence command_variation 30.
-# The budget of every seed is 100k steps (the issue allows 300k).
+# n_timesteps 2e5 is the sweep's budget per seed; the shipped policies are those trials continued
+# from their last checkpoint to 300k (quadtrack sweep --resume --timesteps 300000; the issue allows
+# 300k), docs/RESIDUAL_RL.md's commands.
 QuadRotorResidualBenchmark-v0:
   <<: *residual
   n_timesteps: !!float 2e5
