@@ -985,10 +985,14 @@ def _grid_search(values: list):
     return tune.grid_search(values)
 
 
-def sweep_timesteps(spec: SweepSpec, sweep_dir) -> int:
-    """The most environment steps a trial of the sweep trains (``--timesteps``, or the YAML's)."""
-    return max((spec.train_config(t["config"], t["seed"], sweep_dir).timesteps
-                for t in expected_trials(spec, sweep_dir)), default=0)
+def check_extension(spec: SweepSpec, sweep_dir, timesteps: int) -> None:
+    """A one-line ValueError unless ``timesteps`` is above the most environment steps a trial of
+    the sweep trains (``--timesteps``, or the YAML's): what :func:`extend_sweep` needs."""
+    budget = max((spec.train_config(t["config"], t["seed"], sweep_dir).timesteps
+                  for t in expected_trials(spec, sweep_dir)), default=0)
+    if int(timesteps) <= budget:
+        raise ValueError(f"the sweep trains {budget:,} steps per trial; give --timesteps above that "
+                         f"to train it for longer")
 
 
 def extend_sweep(sweep_dir, timesteps: int) -> list[str]:
@@ -1006,10 +1010,7 @@ def extend_sweep(sweep_dir, timesteps: int) -> list[str]:
     """
     sweep_dir = Path(sweep_dir)
     spec = SweepSpec.load(sweep_dir)
-    budget = sweep_timesteps(spec, sweep_dir)
-    if int(timesteps) <= budget:
-        raise ValueError(f"the sweep trains {budget:,} steps per trial; give --timesteps above that "
-                         f"to train it for longer")
+    check_extension(spec, sweep_dir, timesteps)
     record = json.loads((sweep_dir / SPEC_FILE).read_text())
     record.setdefault("extended", []).append({"time": time.time(), "timesteps_before": spec.timesteps,
                                               "command_before": record.get("command")})
@@ -1021,8 +1022,9 @@ def extend_sweep(sweep_dir, timesteps: int) -> list[str]:
     for trial in expected_trials(spec, sweep_dir):
         folder = sweep_dir / TRIALS_DIR / trial["name"]
         done = _read_json(folder / FINISHED_FILE)
-        if done is not None and int(done.get("steps", 0)) < spec.timesteps:
-            os.replace(folder / FINISHED_FILE, folder / f"heldout-{int(done.get('steps', 0))}.json")
+        steps = None if done is None else int(done.get("steps", 0))
+        if steps is not None and steps < spec.timesteps:
+            os.replace(folder / FINISHED_FILE, folder / f"heldout-{steps}.json")
             reopened.append(trial["name"])
     return reopened
 

@@ -118,11 +118,11 @@ def run(args) -> int:
     from agents.sweep import (
         SPEC_FILE,
         SweepSpec,
+        check_extension,
         create_sweep,
         extend_sweep,
         format_summary,
         run_sweep,
-        sweep_timesteps,
         training_seed_overlaps,
         validate_spec,
         work_left,
@@ -149,10 +149,7 @@ def run(args) -> int:
         with user_input():
             spec = SweepSpec.load(out)
             if args.timesteps is not None:  # train for longer: the finished trials are continued
-                budget = sweep_timesteps(spec, out)
-                if args.timesteps <= budget:
-                    raise UserError(f"the sweep trains {budget:,} steps per trial; give --timesteps above "
-                                    f"that to train it for longer")
+                check_extension(spec, out, args.timesteps)
     else:
         with user_input():
             spec = spec_from_args(args)
