@@ -30,6 +30,7 @@ import numba
 import numpy as np
 from numba.extending import overload
 
+from quad_env._numba_cache import OVERLOAD_OPTIONS, implementation
 from quad_env.lanes import lane_range
 from quad_env.model import SINGULAR_TOLERANCE, drift_lane, input_gain_lane
 from quad_env.vecmath import cos_product_lanes
@@ -67,7 +68,7 @@ def control_lanes(cp, pn, X, ref, st, dt, U, S, singular, terms, lo, hi):
 # phases, whose records are read from an EnvData structref, dropped the stores of the loops
 # after it: the residual env's expert never wrote its command. A plain overload is a small
 # function that LLVM inlines.)
-@overload(control_lanes, jit_options={"cache": True})
+@overload(control_lanes, jit_options=OVERLOAD_OPTIONS)
 def _control_lanes(cp, pn, X, ref, st, dt, U, S, singular, terms, lo, hi):
     cls = getattr(cp, "instance_class", None)
     if cls in _KERNELS:
@@ -75,7 +76,7 @@ def _control_lanes(cp, pn, X, ref, st, dt, U, S, singular, terms, lo, hi):
 
         def impl(cp, pn, X, ref, st, dt, U, S, singular, terms, lo, hi):
             kernel(cp, pn, X, ref, st, dt, U, S, singular, terms, lo, hi)
-        return impl
+        return implementation(kernel, impl)  # (the kernel's own function, not a wrapper around it)
     if cls in _CHANNELS:
         channels = _CHANNELS[cls]
 
@@ -100,7 +101,7 @@ def control_channels(cp, pn, X, ref, st, dt, U, S, singular, terms, lo, hi, j0, 
     _CHANNELS[type(cp)](cp, pn, X, ref, st, dt, U, S, singular, terms, lo, hi, j0, j1)
 
 
-@overload(control_channels, jit_options={"cache": True})
+@overload(control_channels, jit_options=OVERLOAD_OPTIONS)
 def _control_channels(cp, pn, X, ref, st, dt, U, S, singular, terms, lo, hi, j0, j1):
     cls = getattr(cp, "instance_class", None)
     if cls not in _CHANNELS:
@@ -109,7 +110,7 @@ def _control_channels(cp, pn, X, ref, st, dt, U, S, singular, terms, lo, hi, j0,
 
     def impl(cp, pn, X, ref, st, dt, U, S, singular, terms, lo, hi, j0, j1):
         kernel(cp, pn, X, ref, st, dt, U, S, singular, terms, lo, hi, j0, j1)
-    return impl
+    return implementation(kernel, impl)
 
 
 #: Rows of the reference lanes a kernel reads, and where the next sample's rows start.

@@ -1,4 +1,5 @@
-"""How the package's kernels compile: the cache key, the cache folder, an LLVM option.
+"""How the package's kernels compile: the cache key, the cache folder, an LLVM option, and the
+overloads that dispatch to one kernel.
 
 Imported (first) by ``quad_env`` and ``controllers``, before any kernel is compiled.
 
@@ -138,3 +139,36 @@ def _configure() -> None:
 
 
 _configure()
+
+
+# --------------------------------------------------------------------------------------
+# Overloads that dispatch to one kernel
+# --------------------------------------------------------------------------------------
+#: The options of the package's kernels (``numba.njit(cache=True, nogil=True,
+#: error_model="numpy")``), given to the overloads that :func:`implementation` serves.
+OVERLOAD_OPTIONS = {"cache": True, "nogil": True, "error_model": "numpy"}
+
+
+def implementation(kernel, wrapper):
+    """What an overload that dispatches to ``kernel`` returns: ``kernel``'s own Python function
+    when ``kernel`` is a numba dispatcher compiled with :data:`OVERLOAD_OPTIONS` (and the
+    overload is too), else ``wrapper`` (a function that calls ``kernel`` with the same
+    arguments).
+
+    numba optimises and emits the machine code of every function it compiles over everything
+    that function calls. A wrapper is one more such function: the whole kernel below it
+    (a control law, a cascade with its attitude loop) was optimised and emitted once more for
+    each wrapper between the loops and the law when a configuration compiled. Compiled as the
+    overload's implementation, the kernel's function is that level itself. The numbers are the
+    same (the same code, compiled with the same options; only the level at which LLVM inlines
+    it changes).
+    """
+    options = getattr(kernel, "targetoptions", None)
+    py_func = getattr(kernel, "py_func", None)
+    if py_func is None or options is None:
+        return wrapper
+    if options.get("error_model") != OVERLOAD_OPTIONS["error_model"] or not options.get("nogil"):
+        return wrapper
+    if options.get("fastmath") or options.get("boundscheck"):
+        return wrapper
+    return py_func

@@ -318,7 +318,7 @@ def env_phase_table(phases: dict, rows: list) -> str:
     if phases.get("method") == "cycle counter within steps":
         head = (f"The environment kernel by phase, within real steps: a vector env of {phases['n']} drones "
                 f"(blocks of {phases['block']}), zero residual, {phases['steps']} steps from a reset on one "
-                "thread, the time-stamp counter read between the phases of env_block; ns per drone-step:")
+                "thread, the time-stamp counter read between the phases of env_blocks; ns per drone-step:")
     else:
         head = (f"The environment kernel by phase: each phase called alone on one block of {phases['block']} "
                 f"drones (a vector env of {phases['n']} after 20 steps, one thread), which stays in the cache; "
@@ -328,7 +328,7 @@ def env_phase_table(phases: dict, rows: list) -> str:
         if name in ns:
             lines.append(f"| {what} | {ns[name]:.1f} |")
     parts = sum(v for k, v in ns.items() if k in ENV_PHASES and k not in ("block", "reference_rows"))
-    what = "the whole step** (wall time" if phases.get("method") else "the whole block** (env_block"
+    what = "the whole step** (wall time" if phases.get("method") else "the whole block** (one block of env_blocks"
     lines.append(f"| **{what}; the phases sum to {parts:.0f}) | **{ns['block']:.1f}** |")
     if closed is not None:
         lines.append(f"| the closed loop, for comparison (1 thread, {min(one, key=lambda r: r['n'])['n']} drones, "

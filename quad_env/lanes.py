@@ -49,121 +49,88 @@ def _lane(value, b):
 # --------------------------------------------------------------------------------------
 # Whole records of lane arrays (a controller's state): zero lanes, copy a lane
 # --------------------------------------------------------------------------------------
-def _zero_field(arr, lo, hi):
-    arr[..., lo:hi] = 0
+def _leaves(record, path: str = "") -> list:
+    """(path, ndim) of every lane array of the record type ``record``, nested records followed:
+    ``[("[0]", 2), ("[2][1]", 1), ...]``."""
+    leaves = []
+    for i, field in enumerate(record.types):
+        if isinstance(field, types.Array) and field.ndim in (1, 2):
+            leaves.append((f"{path}[{i}]", field.ndim))
+        elif isinstance(field, types.BaseTuple):  # a nested record (a cascade's laws)
+            leaves.extend(_leaves(field, f"{path}[{i}]"))
+        else:
+            raise numba.core.errors.TypingError(
+                f"record fields must be lane arrays (N,) or (rows, N), or records of them, got {field}")
+    return leaves
 
 
-@overload(_zero_field, jit_options={"cache": True})
-def _zero_field_impl(arr, lo, hi):
-    if isinstance(arr, types.Array) and arr.ndim == 1:
-        def impl(arr, lo, hi):
-            for b in range(*lane_range(lo, hi)):
-                arr[b] = 0
-        return impl
-    if isinstance(arr, types.Array) and arr.ndim == 2:
-        def impl(arr, lo, hi):
-            for j in range(arr.shape[0]):
-                for b in range(*lane_range(lo, hi)):
-                    arr[j, b] = 0
-        return impl
-    if isinstance(arr, types.BaseTuple):  # a nested record (a cascade's laws)
-        return lambda arr, lo, hi: zero_lanes(arr, lo, hi)
-    raise numba.core.errors.TypingError(f"record fields must be lane arrays (N,) or (rows, N), got {arr}")
+def _record_function(arguments: str, records: tuple, record, statement, *, lanes: bool):
+    """A compiled-to-be function of ``arguments`` that runs ``statement(k, index)`` (on the k-th
+    lane array of each of ``records``, named ``dst_k``, ``src_k`` ...) for every lane array of
+    the record type ``record``, over the drones lo..hi (``lanes``) or at drone b, with
+    ``index`` ``"b"`` or ``"j, b"`` (every row j of a 2-d array): one flat body.
+
+    numba then compiles one function per record type. Written as a recursion over a record's
+    fields (the first field, then the rest), it compiled one per field and nested record, each
+    optimised and emitted over all those below it: tens of functions for a cascade's state.
+    """
+    lines = [f"def generated({arguments}):"]
+    for k, (path, ndim) in enumerate(_leaves(record)):
+        lines += [f"    {name}_{k} = {name}{path}" for name in records]
+        indent = "    "
+        if ndim == 2:
+            lines.append(f"{indent}for j in range({records[0]}_{k}.shape[0]):")
+            indent += "    "
+        if lanes:
+            lines.append(f"{indent}for b in range(*lane_range(lo, hi)):")
+            indent += "    "
+        lines.append(indent + statement(k, "b" if ndim == 1 else "j, b"))
+    lines.append("    return None")
+    namespace = {"lane_range": lane_range}
+    exec("\n".join(lines), namespace)  # (generated from the record's type, never from user input)
+    return namespace["generated"]
+
+
+def _copy_statement(k: int, index: str) -> str:
+    return f"dst_{k}[{index}] = src_{k}[{index}]"
+
+
+_RECORD_OPTIONS = {"nogil": True, "error_model": "numpy"}  # (generated functions have no file to cache in)
 
 
 def zero_lanes(record, lo, hi):
     """Set drones lo..hi of every field of ``record`` (lane arrays (N,) or (rows, N), or nested
     records of them) to zero."""
     for arr in record:
-        _zero_field(arr, lo, hi)
+        arr[..., lo:hi] = 0
 
 
-@overload(zero_lanes, jit_options={"cache": True})
+@overload(zero_lanes, jit_options=_RECORD_OPTIONS)
 def _zero_lanes(record, lo, hi):
-    if len(record) == 0:
-        return lambda record, lo, hi: None
-
-    def impl(record, lo, hi):  # first field, then the rest (numba types each level)
-        _zero_field(record[0], lo, hi)
-        zero_lanes(record[1:], lo, hi)
-    return impl
-
-
-def _copy_field(dst, src, b):
-    dst[..., b] = src[..., b]
-
-
-@overload(_copy_field, jit_options={"cache": True})
-def _copy_field_impl(dst, src, b):
-    if isinstance(dst, types.Array) and dst.ndim == 1:
-        def impl(dst, src, b):
-            dst[b] = src[b]
-        return impl
-    if isinstance(dst, types.Array) and dst.ndim == 2:
-        def impl(dst, src, b):
-            for j in range(dst.shape[0]):
-                dst[j, b] = src[j, b]
-        return impl
-    if isinstance(dst, types.BaseTuple):
-        return lambda dst, src, b: copy_lane(dst, src, b)
-    raise numba.core.errors.TypingError(f"record fields must be lane arrays (N,) or (rows, N), got {dst}")
+    return _record_function("record, lo, hi", ("record",), record, lambda k, i: f"record_{k}[{i}] = 0", lanes=True)
 
 
 def copy_lane(dst, src, b):
     """Copy drone b of every field of the record ``src`` into ``dst`` (a record of the same type)."""
     for d, s in zip(dst, src):
-        _copy_field(d, s, b)
+        d[..., b] = s[..., b]
 
 
-@overload(copy_lane, jit_options={"cache": True})
+@overload(copy_lane, jit_options=_RECORD_OPTIONS)
 def _copy_lane(dst, src, b):
-    if len(dst) == 0:
-        return lambda dst, src, b: None
-
-    def impl(dst, src, b):
-        _copy_field(dst[0], src[0], b)
-        copy_lane(dst[1:], src[1:], b)
-    return impl
-
-
-def _copy_field_range(dst, src, lo, hi):
-    dst[..., lo:hi] = src[..., lo:hi]
-
-
-@overload(_copy_field_range, jit_options={"cache": True})
-def _copy_field_range_impl(dst, src, lo, hi):
-    if isinstance(dst, types.Array) and dst.ndim == 1:
-        def impl(dst, src, lo, hi):
-            for b in range(*lane_range(lo, hi)):
-                dst[b] = src[b]
-        return impl
-    if isinstance(dst, types.Array) and dst.ndim == 2:
-        def impl(dst, src, lo, hi):
-            for j in range(dst.shape[0]):
-                for b in range(*lane_range(lo, hi)):
-                    dst[j, b] = src[j, b]
-        return impl
-    if isinstance(dst, types.BaseTuple):
-        return lambda dst, src, lo, hi: copy_lanes(dst, src, lo, hi)
-    raise numba.core.errors.TypingError(f"record fields must be lane arrays (N,) or (rows, N), got {dst}")
+    return _record_function("dst, src, b", ("dst", "src"), dst, _copy_statement, lanes=False)
 
 
 def copy_lanes(dst, src, lo, hi):
     """Copy drones lo..hi of every field of the record ``src`` into ``dst`` (field by field, so
     that each copy is one loop over drones)."""
     for d, s in zip(dst, src):
-        _copy_field_range(d, s, lo, hi)
+        d[..., lo:hi] = s[..., lo:hi]
 
 
-@overload(copy_lanes, jit_options={"cache": True})
+@overload(copy_lanes, jit_options=_RECORD_OPTIONS)
 def _copy_lanes(dst, src, lo, hi):
-    if len(dst) == 0:
-        return lambda dst, src, lo, hi: None
-
-    def impl(dst, src, lo, hi):
-        _copy_field_range(dst[0], src[0], lo, hi)
-        copy_lanes(dst[1:], src[1:], lo, hi)
-    return impl
+    return _record_function("dst, src, lo, hi", ("dst", "src"), dst, _copy_statement, lanes=True)
 
 
 # --------------------------------------------------------------------------------------

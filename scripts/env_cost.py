@@ -13,7 +13,7 @@ machine's noise hits all three alike, the drone-steps per second of
   vectorization_mode="vector_entry_point")``, zero residual, 50 steps from a reset),
 
 each the median of ``--repeats`` runs; then the cost of each phase of the environment kernel
-(:func:`quad_env.envs.kernels.env_block`) within real steps of 4096 drones on one thread, by the
+(:func:`quad_env.envs.kernels.env_blocks`) within real steps of 4096 drones on one thread, by the
 processor's time-stamp counter read between the phases (:func:`phase_profile`), beside the
 closed loop's cost per drone-step at (1 thread, 4096 drones). It writes the JSON that
 docs/PERFORMANCE.md's "env-cost" block is rendered from (``python scripts/update_docs.py``). The closed loop runs a
@@ -84,14 +84,14 @@ def measure(threads: int, n: int, repeats: int) -> dict:
 def phase_profile(repeats: int, n: int = 4096, steps: int = 200) -> dict:
     """ns per drone-step of each phase of the environment kernel within real steps: a vector env of
     ``n`` drones, zero residual, ``steps`` steps from a reset on one thread, run through
-    :func:`quad_env.envs.kernels.clocked_blocks` (the environment kernel, with the time-stamp
+    :func:`quad_env.envs.kernels.env_blocks` (the environment kernel, with the time-stamp
     counter read between the phases of :data:`~quad_env.envs.kernels.CLOCK_PHASES`); the run
     with the least wall time of ``repeats``. The counter's cycles are turned into ns by the
     run's total count over its wall time."""
     import gymnasium as gym
 
     import quad_env  # noqa: F401
-    from quad_env.envs.kernels import CLOCK_PHASES, clocked_blocks
+    from quad_env.envs.kernels import CLOCK_PHASES, env_blocks
 
     numba.set_num_threads(1)
     with warnings.catch_warnings():
@@ -103,7 +103,7 @@ def phase_profile(repeats: int, n: int = 4096, steps: int = 200) -> dict:
     clock = np.zeros(len(CLOCK_PHASES) + 1, dtype=np.uint64)  # (the last slot: the last reading)
     counter = np.array([0, batch.n_blocks], dtype=np.int64)
     envs.reset(seed=0)
-    clocked_blocks(counter, batch.block, reset, active, action, data, clock)  # compile
+    env_blocks(counter, batch.block, reset, active, action, clock, data)  # compile
     best = None
     for r in range(repeats):
         envs.reset(seed=r)
@@ -111,7 +111,7 @@ def phase_profile(repeats: int, n: int = 4096, steps: int = 200) -> dict:
         start = time.perf_counter()
         for _ in range(steps):
             counter[0] = 0
-            clocked_blocks(counter, batch.block, reset, active, action, data, clock)
+            env_blocks(counter, batch.block, reset, active, action, clock, data)
         wall = time.perf_counter() - start
         if best is None or wall < best[0]:
             best = (wall, clock[:-1].astype(np.float64))

@@ -130,13 +130,14 @@ def test_the_env_phase_table_lists_every_phase_and_the_closed_loop():
 
 
 def test_the_clocked_kernel_that_env_cost_times_steps_as_the_environment_kernel():
-    """scripts/env_cost.py times the phases through kernels.clocked_blocks with a clock: it must
-    step the drones exactly as the environments' env_blocks does, and time every phase."""
+    """scripts/env_cost.py times the phases through kernels.env_blocks with a clock: it must
+    step the drones exactly as the environments' call of env_blocks without one does, and time
+    every phase."""
     import warnings
 
     import gymnasium as gym
 
-    from quad_env.envs.kernels import CLOCK_PHASES, clocked_blocks
+    from quad_env.envs.kernels import CLOCK_PHASES, env_blocks
 
     n, steps = 40, 12
     rng = np.random.default_rng(0)
@@ -153,8 +154,8 @@ def test_the_clocked_kernel_that_env_cost_times_steps_as_the_environment_kernel(
     reset, active = np.zeros(n, dtype=np.bool_), np.ones(n, dtype=np.bool_)
     for k in range(steps):
         plain.unwrapped.batch.step(actions[k])
-        clocked_blocks(np.array([0, batch.n_blocks], dtype=np.int64), batch.block, reset, active, actions[k], data,
-                       clock)
+        env_blocks(np.array([0, batch.n_blocks], dtype=np.int64), batch.block, reset, active, actions[k], clock,
+                   data)
     for a, b in zip(plain.unwrapped.batch.outputs, batch.outputs):
         np.testing.assert_array_equal(a, b)
     np.testing.assert_array_equal(plain.unwrapped.batch.x, batch.x)

@@ -1,4 +1,5 @@
-"""quad_env.lanes.borrowed: records whose arrays numba does not reference-count."""
+"""quad_env.lanes: borrowed records (arrays numba does not reference-count), shifted records, the
+block claims, and the helpers on whole records of lane arrays."""
 
 from typing import NamedTuple
 
@@ -8,7 +9,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from quad_env.lanes import BorrowedArray, borrowed, shifted
+from quad_env.lanes import BorrowedArray, borrowed, copy_lane, copy_lanes, shifted, zero_lanes
 from quad_env.parallel import claim_block
 
 
@@ -175,3 +176,79 @@ def test_two_parts_alternate_between_the_halves_of_the_batch():
     assert out[:6].tolist() == [0, 16, 1, 17, 2, 18]
     assert _claim_order(np.array([0, 5, 2], dtype=np.int64), out) == 5
     assert out[:5].tolist() == [0, 3, 1, 4, 2]
+
+
+# --------------------------------------------------------------------------------------
+# zero_lanes, copy_lane, copy_lanes: one flat function per record type
+# --------------------------------------------------------------------------------------
+class _Inner(NamedTuple):
+    rows: np.ndarray
+    flags: np.ndarray
+
+
+class _State(NamedTuple):
+    x: np.ndarray
+    inner: _Inner
+    y: np.ndarray
+
+
+class _Empty(NamedTuple):
+    pass
+
+
+@numba.njit
+def _record_ops(state, other, empty, lo, hi, b):
+    zero_lanes(state, lo, hi)
+    copy_lane(other, state, b)
+    copy_lanes(other, state, hi, hi + 2)
+    zero_lanes(empty, lo, hi)
+    copy_lane(empty, empty, b)
+
+
+def _state(rng, n):
+    return _State(rng.normal(size=n), _Inner(rng.normal(size=(3, n)), rng.normal(size=n) > 0),
+                  rng.normal(size=(2, n)))
+
+
+def test_record_helpers_zero_and_copy_every_lane_array_of_nested_records():
+    rng = np.random.default_rng(0)
+    n, lo, hi, b = 9, 2, 5, 1
+    state, other = _state(rng, n), _state(rng, n)
+    before = [np.array(a) for a in (state.x, state.inner.rows, state.inner.flags, state.y)]
+    target = [np.array(a) for a in (other.x, other.inner.rows, other.inner.flags, other.y)]
+    _record_ops(state, other, _Empty(), lo, hi, b)
+    for old, new, out, tgt in zip(before, (state.x, state.inner.rows, state.inner.flags, state.y),
+                                  (other.x, other.inner.rows, other.inner.flags, other.y), target):
+        expect = old.copy()
+        expect[..., lo:hi] = 0
+        np.testing.assert_array_equal(new, expect)  # zeroed lo..hi, nothing else
+        tgt[..., b] = expect[..., b]
+        tgt[..., hi:hi + 2] = expect[..., hi:hi + 2]
+        np.testing.assert_array_equal(out, tgt)  # drone b and drones hi..hi+2 copied, nothing else
+
+
+def test_record_helpers_refuse_a_field_that_is_not_a_lane_array():
+    class Bad(NamedTuple):
+        x: np.ndarray
+        cube: np.ndarray
+
+    @numba.njit
+    def zero(record):
+        zero_lanes(record, 0, 1)
+
+    with pytest.raises(numba.core.errors.TypingError, match="lane arrays"):
+        zero(Bad(np.zeros(3), np.zeros((2, 2, 3))))
+
+
+def test_an_overload_serves_a_kernel_by_its_own_function_only_with_the_same_options():
+    from controllers.arptnsmc import arptnsmc_channels
+    from quad_env._numba_cache import implementation
+
+    def wrapper():
+        pass
+
+    assert implementation(arptnsmc_channels, wrapper) is arptnsmc_channels.py_func
+    assert implementation(lambda: None, wrapper) is wrapper  # not a numba dispatcher
+    for options in ({}, {"nogil": True}, {"nogil": True, "error_model": "numpy", "fastmath": True}):
+        other = numba.njit(**options)(_record_ops.py_func)
+        assert implementation(other, wrapper) is wrapper  # other options: the wrapper keeps them

@@ -179,14 +179,14 @@ class DroneBatch:
         action = self._no_action if action is None else action
         if self.parallel:
             threads = min(thread_count(), self.n_blocks)
-            run_blocks(kernels.env_blocks, self.n_blocks, self.block, reset, active, action,
+            run_blocks(kernels.env_blocks, self.n_blocks, self.block, reset, active, action, None,
                        per_thread=self.thread_data(threads), threads=threads)
         else:
             if self._serial is None:
                 self._serial = self._serial_kernel(reset, active, action)
             blocks = self._blocks
             blocks[0] = 0  # (the counter the one thread claims its blocks from)
-            self._serial(blocks, self.block, reset, active, action, self.data)
+            self._serial(blocks, self.block, reset, active, action, None, self.data)
 
     def _serial_kernel(self, reset, active, action):
         """:func:`kernels.env_blocks` compiled for this batch's argument types, called without
@@ -198,7 +198,7 @@ class DroneBatch:
         """
         # (the call compiles or loads the kernel for these types and runs no block: [0, 0])
         return _entry_point(kernels.env_blocks, np.zeros(2, dtype=np.int64), self.block, reset, active, action,
-                            self.data)
+                            None, self.data)
 
     def stepper(self, action: np.ndarray):
         """A function of no arguments that steps every drone with ``action`` (the caller's
@@ -215,7 +215,7 @@ class DroneBatch:
 
         def step() -> None:
             blocks[0] = 0
-            kernel(blocks, block, none, all_, action, data)
+            kernel(blocks, block, none, all_, action, None, data)
         return step
 
     def renew_outputs(self, copy: bool = False) -> None:

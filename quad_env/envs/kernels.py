@@ -41,6 +41,7 @@ from controllers.activations import p2_scalar
 from controllers.cascade import lag_gain
 from controllers.kernels import REF_NEXT, ControlScratch, control_lanes
 from controllers.rates import SPEED_TAU, rate_loop_lane
+from quad_env._numba_cache import OVERLOAD_OPTIONS, implementation
 from quad_env.envs.core import (
     OBS_ATTITUDE,
     OBS_ERROR,
@@ -447,7 +448,7 @@ def _commands(data, action, reset, active, lo, hi):
         # every drone's values, in loops of few arrays each, which vectorise (with all of it in
         # one loop LLVM needed more run-time overlap checks than it makes, and the loop ran one
         # drone at a time); the rows of the drones that do not step are not used (act and
-        # scr.command: env_block zeroes their command), their state is left alone below
+        # scr.command: env_blocks zeroes their command), their state is left alone below
         for b in range(*lane_range(lo, hi)):
             a = min(max(act[j, b], -1.0), 1.0)
             clipped[b] = a if beta == 0.0 else beta * lanes.action_prev[j, b] + (1.0 - beta) * a  # (_filtered)
@@ -914,11 +915,13 @@ def _rotor_expert_observe(data, reset, active, lo, hi):
 
 
 @jit
-def _rotor_expert_command(data, reset, active, lo, hi):
-    """Phase 1 of the residual env on the rotor plant: the expert at the measurement of t_k with
-    the residual ``out.residual`` added to its virtual accelerations; its rotor commands (and
-    saturation flag) are the command of the period. Drones that do not step keep their state.
-    (With ``delay_compensation`` it acts on the predicted state, :func:`_expert_input`.)"""
+def _rotor_residual_commands(data, action, reset, active, lo, hi):
+    """Phase 1 of the residual env on the rotor plant: the residual of ``action``
+    (:func:`_rotor_commands`), then the expert at the measurement of t_k with that residual,
+    ``out.residual``, added to its virtual accelerations; its rotor commands (and saturation
+    flag) are the command of the period. Drones that do not step keep their state. (With
+    ``delay_compensation`` it acts on the predicted state, :func:`_expert_input`.)"""
+    _rotor_commands(data, action, reset, active, lo, hi)
     cp, pn, cfg, out, scr = data.expert, data.nominal, data.config, data.outputs, data.scratch
     est, est_saved = data.expert_state, data.expert_saved
     X = _expert_input(data, lo, hi)
@@ -960,40 +963,42 @@ def expert_phase(data, reset, active, lo, hi):
     run of :func:`_rotor_expert_observe` on the rotor plant)."""
 
 
-@overload(expert_phase, jit_options={"cache": True})
+@overload(expert_phase, jit_options=OVERLOAD_OPTIONS)
 def _expert_phase(data, reset, active, lo, hi):
+    # (each implementation is the phase's own function, not a wrapper that calls it:
+    # quad_env._numba_cache.implementation)
     if getattr(_field(data, "expert"), "instance_class", None) is NoExpert:
         return lambda data, reset, active, lo, hi: None
     if _is_rotor_plant(_field(data, "lanes.plant")):
         def rotor_impl(data, reset, active, lo, hi):
             _rotor_expert_observe(data, reset, active, lo, hi)
-        return rotor_impl
+        return implementation(_rotor_expert_observe, rotor_impl)
 
     def impl(data, reset, active, lo, hi):
         _expert_lanes(data, reset, active, lo, hi)
-    return impl
+    return implementation(_expert_lanes, impl)
 
 
 def command_phase(data, action, reset, active, lo, hi):
     """Phase 1: the commands of the stepped drones (:func:`_commands` on model (5);
-    :func:`_rotor_commands`, then the expert with the residual, on the rotor plant)."""
+    :func:`_rotor_commands` on the rotor plant, and the expert with the residual,
+    :func:`_rotor_residual_commands`)."""
 
 
-@overload(command_phase, jit_options={"cache": True})
+@overload(command_phase, jit_options=OVERLOAD_OPTIONS)
 def _command_phase(data, action, reset, active, lo, hi):
     if not _is_rotor_plant(_field(data, "lanes.plant")):
         def impl(data, action, reset, active, lo, hi):
             _commands(data, action, reset, active, lo, hi)
-        return impl
+        return implementation(_commands, impl)
     if getattr(_field(data, "expert"), "instance_class", None) is NoExpert:
         def tracking_impl(data, action, reset, active, lo, hi):
             _rotor_commands(data, action, reset, active, lo, hi)
-        return tracking_impl
+        return implementation(_rotor_commands, tracking_impl)
 
     def residual_impl(data, action, reset, active, lo, hi):
-        _rotor_commands(data, action, reset, active, lo, hi)
-        _rotor_expert_command(data, reset, active, lo, hi)
-    return residual_impl
+        _rotor_residual_commands(data, action, reset, active, lo, hi)
+    return implementation(_rotor_residual_commands, residual_impl)
 
 
 def rate_phase(data, reset, active, lo, hi):
@@ -1001,7 +1006,7 @@ def rate_phase(data, reset, active, lo, hi):
     the rotor plant takes thrust and body rates (nothing on model (5) or with an expert)."""
 
 
-@overload(rate_phase, jit_options={"cache": True})
+@overload(rate_phase, jit_options=OVERLOAD_OPTIONS)
 def _rate_phase(data, reset, active, lo, hi):
     if not _is_rotor_plant(_field(data, "lanes.plant")) or \
             getattr(_field(data, "expert"), "instance_class", None) is not NoExpert:
@@ -1016,7 +1021,7 @@ def _rate_phase(data, reset, active, lo, hi):
 # --------------------------------------------------------------------------------------
 # The call
 # --------------------------------------------------------------------------------------
-#: The phases of :func:`env_block` that a ``clock`` times, in the order of a step
+#: The phases of :func:`env_blocks` that a ``clock`` times, in the order of a step
 #: (scripts/env_cost.py's phase table; :data:`quad_env.benchmark.ENV_PHASES` names them).
 CLOCK_PHASES = ("commands", "delay", "disturbance", "plant", "after_plant", "measure", "expert", "observe")
 
@@ -1053,110 +1058,104 @@ def _clock_tick(clock, phase):
 
 
 @jit
-def env_block(data, reset, active, action, lo, hi, clock):
-    """Reset (``reset``) or step (``active``) the drones lo..hi of the batch (module docstring).
+def env_blocks(blocks, block, reset, active, action, clock, data):
+    """Reset (``reset``) or step (``active``) the drones of the blocks of ``block`` drones that
+    this thread claims from ``blocks`` (:func:`quad_env.parallel.claim_block`), in the
+    environment ``data`` (:class:`EnvData`; module docstring). Run it on all blocks with
+    :func:`quad_env.parallel.run_blocks`, each thread with its own ``data``. ``clock`` is
+    ``None`` (the environments), or the table of time-stamp counts that :func:`clock_tick`
+    fills between the phases (scripts/env_cost.py).
+
+    ``data``'s scratch lanes and saved expert state are ``block`` drones wide, one set per
+    thread: each block addresses them from its first drone on (:func:`quad_env.lanes.shifted`),
+    so they stay in the cache while the thread runs its blocks, and only the drones' state,
+    the outputs and the tables travel through memory, whatever N.
 
     Most phases loop over the drones per row (state component, channel), the layout of the
     lane arrays, so that consecutive drones touch consecutive memory and the loops vectorise.
     Those that read each drone's rows of the reference table (the expert's reference rows, the
     safe box and the reward's error terms, the observation) go drone by drone instead: a
     drone's table row is contiguous, and its two indices are found once.
-    The phases take ``data`` (:class:`EnvData`, one pointer) and read the records they use
-    from it: handed the records themselves, a call copies every field of every record (about
-    a thousand values) whatever the phase reads, which made up a third of a single drone's step.
-    ``clock`` times the phases (:func:`clock_tick`; scripts/env_cost.py).
+    The phases take ``data`` (one pointer) and read the records they use from it: handed the
+    records themselves, a call copies every field of every record (about a thousand values)
+    whatever the phase reads, which made up a third of a single drone's step.
+
+    The phases are called from the block loop itself, not from a function per block: numba
+    optimises and emits the machine code of every compiled function over everything it calls,
+    so each level of calls between Python and the phases did that work again for the whole
+    kernel when a configuration compiles (a block function and a wrapper without the clock were
+    two such levels, a fifth of a first ``gym.make``'s compilation on a cold cache).
     """
-    cfg, lanes, out, scr = data.config, data.lanes, data.outputs, data.scratch
-    clock_tick(clock, -1)
-    # 1. resets, commands and the disturbance of the period
-    any_reset = False
-    for b in range(*lane_range(lo, hi)):
-        scr.bad[b] = False
-        scr.expert_ran[b] = False
-        if reset[b]:
-            any_reset = True
-            _reset_lane(cfg, lanes, out, b)
-    if any_reset:  # (most steps reset no drone of the block)
-        _measure(data, reset, lo, hi)
-    if cfg.residual:  # the expert's u that this call's commands start from, drone-major as handed out
-        _expert_control(lanes, out, reset, False, lo, hi)
-    command_phase(data, action, reset, active, lo, hi)
-    clock_tick(clock, 0)
-    _delay_and_apply(data, reset, active, lo, hi)
-    rate_phase(data, reset, active, lo, hi)
-    for b in range(*lane_range(lo, hi)):
-        scr.stepped[b] = _stepped(reset, active, b)
-        if not scr.stepped[b]:
-            for j in range(6):
-                scr.command[j, b] = 0.0
-    _command_variation(data, lo, hi)
-    clock_tick(clock, 1)
-    _disturbances(data, scr.stepped, lo, hi)
-    clock_tick(clock, 2)
-    # 2. the plant, for the stepped drones (the others are put back), and what follows it
-    n_state = lanes.x.shape[0]
-    for j in range(n_state):
-        for b in range(*lane_range(lo, hi)):
-            scr.last[j, b] = lanes.x[j, b]
-    if cfg.shared_plant:  # one plant for all drones (no episode draws it): no per-drone parameter reads
-        advance(cfg.plant, lanes.x, scr.command, scr.held, LaneDisturbance(scr.disturbance), cfg.n_sub, cfg.h,
-                scr.work, lo, hi)
-    else:
-        advance(lanes.plant, lanes.x, scr.command, scr.held, LaneDisturbance(scr.disturbance), cfg.n_sub, cfg.h,
-                scr.work, lo, hi)
-    for j in range(n_state):
-        for b in range(*lane_range(lo, hi)):
-            if not scr.stepped[b]:
-                lanes.x[j, b] = scr.last[j, b]
-    clock_tick(clock, 3)
-    _after_plant(data, reset, active, lo, hi)
-    clock_tick(clock, 4)
-    _measure(data, scr.stepped, lo, hi)
-    if not cfg.residual:
-        for b in range(*lane_range(lo, hi)):
-            if scr.stepped[b] and not scr.bad[b] and abs(lanes.tilt[b]) < SINGULAR_TOLERANCE:
-                scr.bad[b] = True
-    clock_tick(clock, 5)
-    # 3. the expert's next command on the new measurements
-    expert_phase(data, reset, active, lo, hi)
-    if cfg.residual and any_reset:  # a reset drone's is the one of its first instant
-        _expert_control(lanes, out, reset, True, lo, hi)
-    clock_tick(clock, 6)
-    # 4. observation and flags
-    _observe(data, reset, active, lo, hi)
-    clock_tick(clock, 7)
-
-
-@jit
-def env_blocks(blocks, block, reset, active, action, data):
-    """:func:`env_block` on the blocks of ``block`` drones that this thread claims from
-    ``blocks`` (:func:`quad_env.parallel.claim_block`), in the environment ``data``
-    (:class:`EnvData`); run it on all blocks with :func:`quad_env.parallel.run_blocks`,
-    each thread with its own ``data``.
-
-    ``data``'s scratch lanes and saved expert state are ``block`` drones wide, one set per
-    thread: each block addresses them from its first drone on (:func:`quad_env.lanes.shifted`),
-    so they stay in the cache while the thread runs its blocks, and only the drones' state,
-    the outputs and the tables travel through memory, whatever N.
-    """
-    clocked_blocks(blocks, block, reset, active, action, data, None)
-
-
-@jit
-def clocked_blocks(blocks, block, reset, active, action, data, clock):
-    """:func:`env_blocks` with ``clock`` handed to :func:`env_block` (scripts/env_cost.py times
-    the phases with a clock; ``None`` compiles the plain kernel)."""
     n = reset.shape[0]  # (the lane arrays may be wider: DroneBatch.width)
     scratch, saved = data.scratch, data.expert_saved
     moved = False
     ib = claim_block(blocks)
     while ib >= 0:
         lo = ib * block
+        hi = min(n, lo + block)
         if lo > 0:  # (block 0 uses them as they are; a thread claims it first if at all)
             data.scratch = shifted(scratch, lo)
             data.expert_saved = shifted(saved, lo)
             moved = True
-        env_block(data, reset, active, action, lo, min(n, lo + block), clock)
+        cfg, lanes, out, scr = data.config, data.lanes, data.outputs, data.scratch
+        clock_tick(clock, -1)
+        # 1. resets, commands and the disturbance of the period
+        any_reset = False
+        for b in range(*lane_range(lo, hi)):
+            scr.bad[b] = False
+            scr.expert_ran[b] = False
+            if reset[b]:
+                any_reset = True
+                _reset_lane(cfg, lanes, out, b)
+        if any_reset:  # (most steps reset no drone of the block)
+            _measure(data, reset, lo, hi)
+        if cfg.residual:  # the expert's u that this call's commands start from, drone-major as handed out
+            _expert_control(lanes, out, reset, False, lo, hi)
+        command_phase(data, action, reset, active, lo, hi)
+        clock_tick(clock, 0)
+        _delay_and_apply(data, reset, active, lo, hi)
+        rate_phase(data, reset, active, lo, hi)
+        for b in range(*lane_range(lo, hi)):
+            scr.stepped[b] = _stepped(reset, active, b)
+            if not scr.stepped[b]:
+                for j in range(6):
+                    scr.command[j, b] = 0.0
+        _command_variation(data, lo, hi)
+        clock_tick(clock, 1)
+        _disturbances(data, scr.stepped, lo, hi)
+        clock_tick(clock, 2)
+        # 2. the plant, for the stepped drones (the others are put back), and what follows it
+        n_state = lanes.x.shape[0]
+        for j in range(n_state):
+            for b in range(*lane_range(lo, hi)):
+                scr.last[j, b] = lanes.x[j, b]
+        if cfg.shared_plant:  # one plant for all drones (no episode draws it): no per-drone parameter reads
+            advance(cfg.plant, lanes.x, scr.command, scr.held, LaneDisturbance(scr.disturbance), cfg.n_sub, cfg.h,
+                    scr.work, lo, hi)
+        else:
+            advance(lanes.plant, lanes.x, scr.command, scr.held, LaneDisturbance(scr.disturbance), cfg.n_sub, cfg.h,
+                    scr.work, lo, hi)
+        for j in range(n_state):
+            for b in range(*lane_range(lo, hi)):
+                if not scr.stepped[b]:
+                    lanes.x[j, b] = scr.last[j, b]
+        clock_tick(clock, 3)
+        _after_plant(data, reset, active, lo, hi)
+        clock_tick(clock, 4)
+        _measure(data, scr.stepped, lo, hi)
+        if not cfg.residual:
+            for b in range(*lane_range(lo, hi)):
+                if scr.stepped[b] and not scr.bad[b] and abs(lanes.tilt[b]) < SINGULAR_TOLERANCE:
+                    scr.bad[b] = True
+        clock_tick(clock, 5)
+        # 3. the expert's next command on the new measurements
+        expert_phase(data, reset, active, lo, hi)
+        if cfg.residual and any_reset:  # a reset drone's is the one of its first instant
+            _expert_control(lanes, out, reset, True, lo, hi)
+        clock_tick(clock, 6)
+        # 4. observation and flags
+        _observe(data, reset, active, lo, hi)
+        clock_tick(clock, 7)
         ib = claim_block(blocks)
     if moved:  # (moving a record updates the reference count of each of its arrays: a fixed cost per call)
         data.scratch = scratch
