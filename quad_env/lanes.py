@@ -64,8 +64,8 @@ def _leaves(record, path: str = "") -> list:
     return leaves
 
 
-def _record_function(arguments: str, records: tuple, record, statement, *, lanes: bool):
-    """A compiled-to-be function of ``arguments`` that runs ``statement(k, index)`` (on the k-th
+def _record_function(name: str, arguments: str, records: tuple, record, statement, *, lanes: bool):
+    """A function ``name`` (numba compiles it) of ``arguments`` that runs ``statement(k, index)`` (on the k-th
     lane array of each of ``records``, named ``dst_k``, ``src_k`` ...) for every lane array of
     the record type ``record``, over the drones lo..hi (``lanes``) or at drone b, with
     ``index`` ``"b"`` or ``"j, b"`` (every row j of a 2-d array): one flat body.
@@ -74,7 +74,7 @@ def _record_function(arguments: str, records: tuple, record, statement, *, lanes
     fields (the first field, then the rest), it compiled one per field and nested record, each
     optimised and emitted over all those below it: tens of functions for a cascade's state.
     """
-    lines = [f"def generated({arguments}):"]
+    lines = [f"def {name}({arguments}):"]
     for k, (path, ndim) in enumerate(_leaves(record)):
         lines += [f"    {name}_{k} = {name}{path}" for name in records]
         indent = "    "
@@ -88,7 +88,7 @@ def _record_function(arguments: str, records: tuple, record, statement, *, lanes
     lines.append("    return None")
     namespace = {"lane_range": lane_range}
     exec("\n".join(lines), namespace)  # (generated from the record's type, never from user input)
-    return namespace["generated"]
+    return namespace[name]
 
 
 def _copy_statement(k: int, index: str) -> str:
@@ -107,7 +107,8 @@ def zero_lanes(record, lo, hi):
 
 @overload(zero_lanes, jit_options=_RECORD_OPTIONS)
 def _zero_lanes(record, lo, hi):
-    return _record_function("record, lo, hi", ("record",), record, lambda k, i: f"record_{k}[{i}] = 0", lanes=True)
+    return _record_function("zero_lanes_of_record", "record, lo, hi", ("record",), record,
+                            lambda k, i: f"record_{k}[{i}] = 0", lanes=True)
 
 
 def copy_lane(dst, src, b):
@@ -118,7 +119,7 @@ def copy_lane(dst, src, b):
 
 @overload(copy_lane, jit_options=_RECORD_OPTIONS)
 def _copy_lane(dst, src, b):
-    return _record_function("dst, src, b", ("dst", "src"), dst, _copy_statement, lanes=False)
+    return _record_function("copy_lane_of_record", "dst, src, b", ("dst", "src"), dst, _copy_statement, lanes=False)
 
 
 def copy_lanes(dst, src, lo, hi):
@@ -130,7 +131,8 @@ def copy_lanes(dst, src, lo, hi):
 
 @overload(copy_lanes, jit_options=_RECORD_OPTIONS)
 def _copy_lanes(dst, src, lo, hi):
-    return _record_function("dst, src, lo, hi", ("dst", "src"), dst, _copy_statement, lanes=True)
+    return _record_function("copy_lanes_of_record", "dst, src, lo, hi", ("dst", "src"), dst, _copy_statement,
+                            lanes=True)
 
 
 # --------------------------------------------------------------------------------------

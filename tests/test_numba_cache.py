@@ -1,6 +1,8 @@
 """The kernel cache key: every module the kernels depend on, and nothing the user edits for other reasons."""
 
 import shutil
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
@@ -121,3 +123,34 @@ def test_the_helper_compiles_the_loop_the_command_runs(tmp_path):
     out = subprocess.run([sys.executable, "-c", code], check=True, env=env, capture_output=True, text=True,
                          timeout=600).stdout.split()
     assert out == ["0", "1"], out
+
+
+def _compile_cost():
+    import importlib.util
+
+    path = Path(__file__).resolve().parent.parent / "scripts" / "compile_cost.py"
+    spec = importlib.util.spec_from_file_location("compile_cost", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module, path
+
+
+def test_compile_cost_counts_each_function_without_the_ones_it_compiled_on_the_way():
+    own_compile_times = _compile_cost()[0].own_compile_times
+    c, lock = "numba:compile", "numba:llvm_lock"
+    events = [(0.0, c, True, "outer"), (1.0, c, True, "inner"), (1.5, lock, True, ""), (2.5, lock, False, ""),
+              (3.0, c, True, "leaf"), (3.5, c, False, "leaf"), (4.0, c, False, "inner"),
+              (5.0, c, True, "inner"), (5.5, c, False, "inner"), (7.0, c, False, "outer")]
+    own, count, llvm = own_compile_times(events)
+    # outer spans 7 s, of which inner took 3 + 0.5; inner's first compile 3 s, of which leaf 0.5
+    assert own == {"outer": 3.5, "inner": 3.0, "leaf": 0.5}
+    assert count == {"outer": 1, "inner": 2, "leaf": 1}
+    assert llvm == 1.0
+
+
+@pytest.mark.parametrize("argv, message", [(["--env-id", "Bogus-v0"], "is not registered"),
+                                           (["--top", "0"], "--top must be >= 1")])
+def test_compile_cost_refuses_bad_input_with_status_2(argv, message):
+    path = _compile_cost()[1]
+    proc = subprocess.run([sys.executable, str(path), *argv], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2 and message in proc.stderr and "Traceback" not in proc.stderr
