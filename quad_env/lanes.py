@@ -22,6 +22,8 @@ from numba import types
 from numba.core import cgutils
 from numba.extending import intrinsic, models, overload, register_model
 
+from quad_env._numba_cache import OVERLOAD_OPTIONS
+
 
 @numba.njit(cache=True, nogil=True, inline="always")
 def lane_range(lo, hi):
@@ -65,9 +67,9 @@ def _leaves(record, path: str = "") -> list:
 
 
 def _record_function(name: str, arguments: str, records: tuple, record, statement, *, lanes: bool):
-    """A function ``name`` (numba compiles it) of ``arguments`` that runs ``statement(k, index)`` (on the k-th
-    lane array of each of ``records``, named ``dst_k``, ``src_k`` ...) for every lane array of
-    the record type ``record``, over the drones lo..hi (``lanes``) or at drone b, with
+    """A function ``name`` of ``arguments`` (numba compiles it) that runs ``statement(k, index)``
+    on the k-th lane array of each of ``records`` (named ``dst_k``, ``src_k`` ...) for every lane
+    array of the record type ``record``, over the drones lo..hi (``lanes``) or at drone b, with
     ``index`` ``"b"`` or ``"j, b"`` (every row j of a 2-d array): one flat body.
 
     numba then compiles one function per record type. Written as a recursion over a record's
@@ -76,7 +78,7 @@ def _record_function(name: str, arguments: str, records: tuple, record, statemen
     """
     lines = [f"def {name}({arguments}):"]
     for k, (path, ndim) in enumerate(_leaves(record)):
-        lines += [f"    {name}_{k} = {name}{path}" for name in records]
+        lines += [f"    {arg}_{k} = {arg}{path}" for arg in records]
         indent = "    "
         if ndim == 2:
             lines.append(f"{indent}for j in range({records[0]}_{k}.shape[0]):")
@@ -95,7 +97,8 @@ def _copy_statement(k: int, index: str) -> str:
     return f"dst_{k}[{index}] = src_{k}[{index}]"
 
 
-_RECORD_OPTIONS = {"nogil": True, "error_model": "numpy"}  # (generated functions have no file to cache in)
+# the package's kernel options but the cache: generated functions have no file to cache in
+_RECORD_OPTIONS = {key: value for key, value in OVERLOAD_OPTIONS.items() if key != "cache"}
 
 
 def zero_lanes(record, lo, hi):
