@@ -227,9 +227,10 @@ def test_sb3_adapter_semantics():
     assert infos[1]["TimeLimit.truncated"] is False
 
 
-def test_sb3_sac_learns_on_adapter_smoke():
+def test_sb3_sac_learns_on_adapter_smoke(tmp_path):
     pytest.importorskip("stable_baselines3")
     from stable_baselines3 import SAC
+    from stable_baselines3.common.logger import configure
     from stable_baselines3.common.vec_env import VecMonitor
 
     from quad_env.envs.sb3 import make_sb3_vec_env
@@ -238,6 +239,7 @@ def test_sb3_sac_learns_on_adapter_smoke():
                                        preset="residual-benchmark", max_episode_steps=50))
     model = SAC("MlpPolicy", venv, learning_starts=50, batch_size=32, train_freq=1, gradient_steps=1,
                 policy_kwargs={"net_arch": [32, 32]}, seed=0, verbose=0)
+    model.set_logger(configure(str(tmp_path), []))  # (SB3's default logger makes a folder in /tmp per learn)
     model.learn(200)
     assert model.num_timesteps >= 200
     action, _ = model.predict(venv.reset(), deterministic=True)
@@ -415,6 +417,44 @@ def test_a_plant_shared_by_all_drones_steps_as_one_plant_per_drone(env_id, kwarg
         vec.close()
     for a, b in zip(*runs):
         np.testing.assert_array_equal(a, b)
+
+
+@pytest.mark.parametrize("env_id, kwargs", [
+    ("QuadTrackingResidual-v0", {}),
+    ("QuadTracking-v0", dict(dynamics="rotors", vehicle="crazyflie", dt=0.01, motor_tau=0.03, action_delay=1)),
+])
+def test_an_undisturbed_env_skips_the_disturbance_phase_with_the_same_numbers(env_id, kwargs, monkeypatch):
+    """Without a disturbance (the environments' default) the kernel skips the disturbance phase
+    (EnvConfig.disturbed is False) and the plant adds the zeros its scratch was made with: the
+    same numbers, bit for bit, as the phase writing the all-zero table at every step."""
+    import quad_env.envs.batch as batch_module
+
+    build = batch_module.build_config
+    runs = []
+    for disturbed in (False, True):
+        if disturbed:
+            monkeypatch.setattr(batch_module, "build_config", lambda params: build(params)._replace(disturbed=True))
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            vec = gym.make_vec(env_id, num_envs=40, vectorization_mode="vector_entry_point", max_episode_steps=60,
+                               **kwargs)
+        assert vec.unwrapped.batch.config.disturbed is disturbed
+        out = [vec.reset(seed=11)[0]]
+        rng = np.random.default_rng(5)
+        for _ in range(150):
+            obs, reward, terminated, truncated, info = vec.step(rng.uniform(-1.2, 1.2, vec.action_space.shape))
+            out += [obs, reward, terminated, truncated, info["error"], info["control"]]
+        out.append(vec.unwrapped.batch.x.copy())
+        runs.append(out)
+        vec.close()
+    for a, b in zip(*runs):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_the_disturbance_phase_runs_exactly_where_a_disturbance_acts():
+    for kwargs, disturbed in (({}, False), (dict(disturbance="none"), False), (dict(disturbance="hybrid"), True),
+                              (dict(disturbance="random-hybrid"), True), (dict(preset="residual-benchmark"), True)):
+        assert QuadTrackingResidualVectorEnv(4, **kwargs).batch.config.disturbed is disturbed, kwargs
 
 
 def test_the_plant_is_shared_exactly_when_no_episode_draws_it():

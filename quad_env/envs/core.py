@@ -633,6 +633,7 @@ class EnvConfig(NamedTuple):
     horizon: int                #: truncation after this many steps
     noise_on: bool
     random_disturbance: bool    #: per-drone random sums of sinusoids (else the shared table)
+    disturbed: bool             #: a disturbance acts: random, or a shared table not all 0 (else its phase is skipped)
     reuse_sliding: bool         #: the expert (ARPTNSMC) computes the observed s of (15) itself
     reward: RewardWeights
     surface: ActivationParams   #: the observed surface (15)
@@ -699,7 +700,8 @@ def build_config(params: EnvParams) -> EnvConfig:
         divergence_limit=float(params.divergence_limit),
         position_limit=params.safe_box[0], attitude_limit=params.safe_box[1], speed_limit=params.safe_box[2],
         rate_limit=params.safe_box[3], horizon=int(horizon), noise_on=bool(params.noise_on),
-        random_disturbance=bool(params.random_disturbance), reuse_sliding=bool(reuse),
+        random_disturbance=bool(params.random_disturbance),
+        disturbed=bool(params.random_disturbance) or bool(np.any(dist_tab != 0.0)), reuse_sliding=bool(reuse),
         reward=RewardWeights(*(float(w) for w in params.reward_weights)),
         surface=activation_params(*params.surface),
         action_scale=arr(params.action_scale), action_offset=arr(params.action_offset),

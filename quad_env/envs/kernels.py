@@ -1122,7 +1122,8 @@ def env_blocks(blocks, block, reset, active, action, clock, data):
                     scr.command[j, b] = 0.0
         _command_variation(data, lo, hi)
         clock_tick(clock, 1)
-        _disturbances(data, scr.stepped, lo, hi)
+        if cfg.disturbed:  # (without a disturbance, scr.disturbance holds the zeros it was made with)
+            _disturbances(data, scr.stepped, lo, hi)
         clock_tick(clock, 2)
         # 2. the plant, for the stepped drones (the others are put back), and what follows it
         n_state = lanes.x.shape[0]
