@@ -386,6 +386,26 @@ def test_vector_env_numbers_do_not_depend_on_the_threads():
         np.testing.assert_array_equal(a, b)
 
 
+def _recorded_run(env_id, kwargs, **config_fields) -> list:
+    """What a vector env of 40 drones hands out over 150 steps of random actions from a seeded
+    reset (episodes of 60 steps, so autoresets included), and its final states; its kernel
+    record (EnvConfig) must have the values ``config_fields`` give."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        vec = gym.make_vec(env_id, num_envs=40, vectorization_mode="vector_entry_point", max_episode_steps=60,
+                           **kwargs)
+    for field, value in config_fields.items():
+        assert getattr(vec.unwrapped.batch.config, field) is value, field
+    out = [vec.reset(seed=11)[0]]
+    rng = np.random.default_rng(5)
+    for _ in range(150):
+        obs, reward, terminated, truncated, info = vec.step(rng.uniform(-1.2, 1.2, vec.action_space.shape))
+        out += [obs, reward, terminated, truncated, info["error"], info["control"]]
+    out.append(vec.unwrapped.batch.x.copy())
+    vec.close()
+    return out
+
+
 @pytest.mark.parametrize("env_id, kwargs", [
     ("QuadTrackingResidual-v0", dict(mass_scale=1.1, drag_scale=0.9, sensor_noise=(0.01, 0.01, 0.02, 0.02),
                                      disturbance="random-hybrid", residual_filter=0.5)),
@@ -402,19 +422,7 @@ def test_a_plant_shared_by_all_drones_steps_as_one_plant_per_drone(env_id, kwarg
     for shared in (True, False):
         if not shared:
             monkeypatch.setattr(episode_module, "fixed_plant", lambda params: None)
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            vec = gym.make_vec(env_id, num_envs=40, vectorization_mode="vector_entry_point", max_episode_steps=60,
-                               **kwargs)
-        assert vec.unwrapped.batch.config.shared_plant is shared
-        out = [vec.reset(seed=11)[0]]
-        rng = np.random.default_rng(5)
-        for _ in range(150):
-            obs, reward, terminated, truncated, info = vec.step(rng.uniform(-1.2, 1.2, vec.action_space.shape))
-            out += [obs, reward, terminated, truncated, info["error"], info["control"]]
-        out.append(vec.unwrapped.batch.x.copy())
-        runs.append(out)
-        vec.close()
+        runs.append(_recorded_run(env_id, kwargs, shared_plant=shared))
     for a, b in zip(*runs):
         np.testing.assert_array_equal(a, b)
 
@@ -434,19 +442,7 @@ def test_an_undisturbed_env_skips_the_disturbance_phase_with_the_same_numbers(en
     for disturbed in (False, True):
         if disturbed:
             monkeypatch.setattr(batch_module, "build_config", lambda params: build(params)._replace(disturbed=True))
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore")
-            vec = gym.make_vec(env_id, num_envs=40, vectorization_mode="vector_entry_point", max_episode_steps=60,
-                               **kwargs)
-        assert vec.unwrapped.batch.config.disturbed is disturbed
-        out = [vec.reset(seed=11)[0]]
-        rng = np.random.default_rng(5)
-        for _ in range(150):
-            obs, reward, terminated, truncated, info = vec.step(rng.uniform(-1.2, 1.2, vec.action_space.shape))
-            out += [obs, reward, terminated, truncated, info["error"], info["control"]]
-        out.append(vec.unwrapped.batch.x.copy())
-        runs.append(out)
-        vec.close()
+        runs.append(_recorded_run(env_id, kwargs, disturbed=disturbed))
     for a, b in zip(*runs):
         np.testing.assert_array_equal(a, b)
 

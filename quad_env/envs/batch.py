@@ -103,7 +103,10 @@ class DroneBatch:
         self._blocks = np.array([0, self.n_blocks], dtype=np.int64)
 
     def _scratch(self, width: int) -> kernels.EnvScratch:
-        """Scratch lanes for a block of ``width`` drones (:func:`kernels.env_blocks`)."""
+        """Scratch lanes for a block of ``width`` drones (:func:`kernels.env_blocks`).
+
+        ``disturbance`` must start at 0: where no disturbance acts (``EnvConfig.disturbed``) the
+        kernel never writes it and the plant adds those zeros."""
         w, n_state, n_held, sub = int(width), self.n_state, self._n_held, self.params.substeps
         return kernels.EnvScratch(
             command=np.zeros((6, w)), action_lanes=np.zeros((6, w)), held=np.zeros((n_held, w)),
