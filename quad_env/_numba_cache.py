@@ -34,6 +34,7 @@ import ast
 import hashlib
 import os
 import shutil
+import sys
 from pathlib import Path
 
 import numba
@@ -43,6 +44,17 @@ LLVM_OPTIONS = ("-inline-threshold=3000",)
 
 #: Rough wall time of the first ``quadtrack compare`` on an empty cache, for the notice.
 EXPECTED_COMPILE_SECONDS = 20
+
+_NOTICE_GIVEN = {"given": False}
+
+
+def notice(message: str) -> None:
+    """Print ``message`` on stderr if no notice was given before in this process: the CLI's
+    first-run notice (quad_env.cli) and the environments' compile notice (quad_env.envs.batch)
+    say one line between them, whichever compiles first."""
+    if not _NOTICE_GIVEN["given"]:
+        _NOTICE_GIVEN["given"] = True
+        print(message, file=sys.stderr, flush=True)
 
 PACKAGES = ("quad_env", "controllers")
 #: A module that contains one of these defines compiled code.

@@ -74,7 +74,7 @@ def main(argv=None) -> int:
     return int(result or 0)
 
 
-_NOTICE = {"registered": False, "said": False}
+_NOTICE = {"registered": False}
 
 
 def _first_run_notice() -> None:
@@ -82,7 +82,8 @@ def _first_run_notice() -> None:
     starts compiling, that the kernels compile now (a run that stops at bad input says nothing).
 
     The listener is registered at most once per process, so that ``main`` called many times
-    in one interpreter (tests, notebooks) still says it once."""
+    in one interpreter (tests, notebooks) still says it once; it is one line with the
+    environments' own compile notice (:func:`quad_env._numba_cache.notice`)."""
     from quad_env import _numba_cache
 
     if _NOTICE["registered"] or not _numba_cache.cold_cache():
@@ -91,11 +92,8 @@ def _first_run_notice() -> None:
 
     class _Notice(event.Listener):
         def on_start(self, ev):
-            if not _NOTICE["said"]:
-                _NOTICE["said"] = True
-                print("quadtrack: first run after installation: compiling the numerical kernels (about "
-                      f"{_numba_cache.EXPECTED_COMPILE_SECONDS} s once; they are cached for later runs) ...",
-                      file=sys.stderr, flush=True)
+            _numba_cache.notice("quadtrack: first run after installation: compiling the numerical kernels (about "
+                                f"{_numba_cache.EXPECTED_COMPILE_SECONDS} s once; they are cached for later runs) ...")
 
         def on_end(self, ev):
             pass

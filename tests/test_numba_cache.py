@@ -60,7 +60,8 @@ def test_the_first_run_notice_comes_once_when_a_kernel_compiles(monkeypatch, cap
     from quad_env import cli
 
     monkeypatch.setattr(_numba_cache, "cold_cache", lambda: True)
-    monkeypatch.setattr(cli, "_NOTICE", {"registered": False, "said": False})
+    monkeypatch.setattr(cli, "_NOTICE", {"registered": False})
+    monkeypatch.setattr(_numba_cache, "_NOTICE_GIVEN", {"given": False})
     before = list(event._registered.get("numba:compile", []))
     try:
         cli._first_run_notice()
@@ -72,6 +73,30 @@ def test_the_first_run_notice_comes_once_when_a_kernel_compiles(monkeypatch, cap
     finally:
         event._registered["numba:compile"] = before
     assert err.count("first run after installation") == 1, err
+
+
+def test_an_environment_says_once_that_its_kernels_compile(monkeypatch, capsys):
+    """quad_env.envs.batch listens to numba's compile event (a cache miss) for the functions of
+    quad_env.envs: a real compile of one says COMPILE_NOTICE once per process, with the CLI's
+    first-run notice one line between them; compiling other functions says nothing."""
+    import numba
+
+    from quad_env.envs import batch
+
+    monkeypatch.setattr(_numba_cache, "_NOTICE_GIVEN", {"given": False})
+    namespace = {"__name__": "quad_env.envs.a_new_module"}
+    exec("def one(x):\n    return x + 1\ndef two(x):\n    return x + 2\n", namespace)  # (fixed source)
+    numba.njit(lambda x: x + 3)(1)  # (this test module's function: not the environments')
+    anonymous = {}
+    exec("def three(x):\n    return x + 3\n", anonymous)  # (no __name__: a function whose __module__ is None)
+    assert anonymous["three"].__module__ is None
+    numba.njit(anonymous["three"])(1)
+    assert capsys.readouterr().err == ""
+    numba.njit(namespace["one"])(1)
+    numba.njit(namespace["two"])(1)
+    assert capsys.readouterr().err == batch.COMPILE_NOTICE + "\n"
+    _numba_cache.notice("quadtrack: first run after installation: ...")  # (the CLI's, later in the process)
+    assert capsys.readouterr().err == ""
 
 
 def test_bad_input_on_an_empty_cache_says_only_the_error(tmp_path):

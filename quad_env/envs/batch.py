@@ -15,8 +15,10 @@ from __future__ import annotations
 
 import numba
 import numpy as np
+from numba.core import event
 
 from controllers.kernels import REF_ROWS, model_terms
+from quad_env import _numba_cache
 from quad_env.envs import kernels
 from quad_env.envs.core import EnvParams, build_config, paper_initial_states
 from quad_env.envs.episode import Episode, draw_episode
@@ -26,6 +28,27 @@ from quad_env.parallel import run_blocks, thread_count
 from quad_env.params import PlantParams
 from quad_env.plant import rk4_work
 from quad_env.rotors import ROTOR_PLANT, RotorParams, inverse_tau
+
+#: What a process says (once, on stderr) when an environment's kernels start compiling.
+COMPILE_NOTICE = ("quad_env: compiling the environment's kernels for this configuration (one to two "
+                  "minutes on a 2-core machine; cached for later runs) ...")
+
+
+class _CompileNotice(event.Listener):
+    """numba's ``numba:compile`` event (it fires only where a kernel is not in the cache) for a
+    function of ``quad_env.envs``: a configuration the cache has not seen compiles for a minute
+    or two at its first ``gym.make``/``reset``, which without a word looks like a hang."""
+
+    def on_start(self, ev):
+        module = getattr(getattr(ev.data.get("dispatcher"), "py_func", None), "__module__", None)
+        if isinstance(module, str) and module.startswith("quad_env.envs"):  # (None for generated functions)
+            _numba_cache.notice(COMPILE_NOTICE)
+
+    def on_end(self, ev):
+        pass
+
+
+event.register("numba:compile", _CompileNotice())  # (once per process: a module runs once)
 
 
 def _entry_point(function, *args):
