@@ -80,9 +80,15 @@ def test_an_environment_says_once_that_its_kernels_compile(monkeypatch, capsys):
     quad_env.envs: a real compile of one says COMPILE_NOTICE once per process, with the CLI's
     first-run notice one line between them; compiling other functions says nothing."""
     import numba
+    from numba.core import event
 
     from quad_env.envs import batch
 
+    ours = [listener for listener in event._registered.get("numba:compile", [])
+            if isinstance(listener, batch._CompileNotice)]
+    assert len(ours) == 1  # (registered by the import, once)
+    # only that listener for this test (the CLI's first-run notice may be registered in this process)
+    monkeypatch.setitem(event._registered, "numba:compile", ours)
     monkeypatch.setattr(_numba_cache, "_NOTICE_GIVEN", {"given": False})
     namespace = {"__name__": "quad_env.envs.a_new_module"}
     exec("def one(x):\n    return x + 1\ndef two(x):\n    return x + 2\n", namespace)  # (fixed source)
