@@ -38,23 +38,13 @@ import sys
 from pathlib import Path
 
 import numba
+from numba.core import event
 
 #: LLVM command-line options set before the kernels compile (module docstring).
 LLVM_OPTIONS = ("-inline-threshold=3000",)
 
 #: Rough wall time of the first ``quadtrack compare`` on an empty cache, for the notice.
 EXPECTED_COMPILE_SECONDS = 20
-
-_NOTICE_GIVEN = {"given": False}
-
-
-def notice(message: str) -> None:
-    """Print ``message`` on stderr if no notice was given before in this process: the CLI's
-    first-run notice (quad_env.cli) and the environments' compile notice (quad_env.envs.batch)
-    say one line between them, whichever compiles first."""
-    if not _NOTICE_GIVEN["given"]:
-        _NOTICE_GIVEN["given"] = True
-        print(message, file=sys.stderr, flush=True)
 
 PACKAGES = ("quad_env", "controllers")
 #: A module that contains one of these defines compiled code.
@@ -184,3 +174,37 @@ def implementation(kernel, wrapper):
     if options.get("fastmath") or options.get("boundscheck"):
         return wrapper
     return py_func
+
+
+# --------------------------------------------------------------------------------------
+# Saying that kernels compile
+# --------------------------------------------------------------------------------------
+_NOTICE_GIVEN = {"given": False}
+
+
+def notice(message: str) -> None:
+    """Print ``message`` on stderr if no notice was given before in this process: the CLI's
+    first-run notice (quad_env.cli) and the environments' compile notice (quad_env.envs.batch)
+    say one line between them, whichever compiles first."""
+    if not _NOTICE_GIVEN["given"]:
+        _NOTICE_GIVEN["given"] = True
+        print(message, file=sys.stderr, flush=True)
+
+
+class CompileNotice(event.Listener):
+    """A listener of numba's ``numba:compile`` event (numba raises it only where a kernel is not
+    in the cache) that gives ``message`` (:func:`notice`) when a function starts compiling: any
+    function, or (``modules``) one of a module whose name starts with ``modules``."""
+
+    def __init__(self, message: str, modules: str | None = None):
+        self.message, self.modules = message, modules
+
+    def on_start(self, ev):
+        if self.modules is not None:
+            module = getattr(getattr(ev.data.get("dispatcher"), "py_func", None), "__module__", None)
+            if not (isinstance(module, str) and module.startswith(self.modules)):  # (None for generated functions)
+                return
+        notice(self.message)
+
+    def on_end(self, ev):
+        pass

@@ -90,16 +90,10 @@ def _first_run_notice() -> None:
         return
     from numba.core import event
 
-    class _Notice(event.Listener):
-        def on_start(self, ev):
-            _numba_cache.notice("quadtrack: first run after installation: compiling the numerical kernels (about "
-                                f"{_numba_cache.EXPECTED_COMPILE_SECONDS} s once; they are cached for later runs) ...")
-
-        def on_end(self, ev):
-            pass
-
+    message = ("quadtrack: first run after installation: compiling the numerical kernels (about "
+               f"{_numba_cache.EXPECTED_COMPILE_SECONDS} s once; they are cached for later runs) ...")
     _NOTICE["registered"] = True
-    event.register("numba:compile", _Notice())
+    event.register("numba:compile", _numba_cache.CompileNotice(message))
 
 
 if __name__ == "__main__":

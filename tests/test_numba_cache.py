@@ -85,7 +85,7 @@ def test_an_environment_says_once_that_its_kernels_compile(monkeypatch, capsys):
     from quad_env.envs import batch
 
     ours = [listener for listener in event._registered.get("numba:compile", [])
-            if isinstance(listener, batch._CompileNotice)]
+            if listener is batch._COMPILE_LISTENER]
     assert len(ours) == 1  # (registered by the import, once)
     # only that listener for this test (the CLI's first-run notice may be registered in this process)
     monkeypatch.setitem(event._registered, "numba:compile", ours)

@@ -34,21 +34,11 @@ COMPILE_NOTICE = ("quad_env: compiling the environment's kernels for this config
                   "minutes on a 2-core machine; cached for later runs) ...")
 
 
-class _CompileNotice(event.Listener):
-    """numba's ``numba:compile`` event (it fires only where a kernel is not in the cache) for a
-    function of ``quad_env.envs``: a configuration the cache has not seen compiles for a minute
-    or two at its first ``gym.make``/``reset``, which without a word looks like a hang."""
-
-    def on_start(self, ev):
-        module = getattr(getattr(ev.data.get("dispatcher"), "py_func", None), "__module__", None)
-        if isinstance(module, str) and module.startswith("quad_env.envs"):  # (None for generated functions)
-            _numba_cache.notice(COMPILE_NOTICE)
-
-    def on_end(self, ev):
-        pass
-
-
-event.register("numba:compile", _CompileNotice())  # (once per process: a module runs once)
+#: numba's compile event (a cache miss) for a function of ``quad_env.envs``: a configuration the
+#: cache has not seen compiles for a minute or two at its first ``gym.make``/``reset``, which
+#: without a word looks like a hang.
+_COMPILE_LISTENER = _numba_cache.CompileNotice(COMPILE_NOTICE, modules="quad_env.envs")
+event.register("numba:compile", _COMPILE_LISTENER)  # (once per process: a module runs once)
 
 
 def _entry_point(function, *args):
