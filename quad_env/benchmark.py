@@ -279,17 +279,35 @@ def env_cost_table() -> str:
         r = json.load(handle)
     lines = [f"`python scripts/env_cost.py` on {r['date']}, {machine_label(r)}, {r['cpus']} CPUs (median of "
              f"{r['repeats']} interleaved runs). Drone-steps per second:", "",
-             "| threads | N | block | closed loop | env kernel | vector env | kernel / closed loop "
+             "| threads | N | plan, block | closed loop | env kernel | vector env | kernel / closed loop "
              "| vector env / closed loop |", "| --- | --- | --- | --- | --- | --- | --- | --- |"]
     for row in r["rows"]:
         closed = row["closed_loop"]
-        lines.append(f"| {row['threads']} | {row['n']} | {row['block']} | {closed / 1e6:.3f} M "
+        plan = f"{row['plan']}, " if "plan" in row else ""  # (DroneBatch.plan; runs before 2026-12-24 have none)
+        lines.append(f"| {row['threads']} | {row['n']} | {plan}{row['block']} | {closed / 1e6:.3f} M "
                      f"| {row['env_kernel'] / 1e6:.3f} M | {row['vector_env'] / 1e6:.3f} M "
                      f"| {row['env_kernel'] / closed:.2f} | {row['vector_env'] / closed:.2f} |")
     text = "\n".join(lines) + "\n\n" + env_cost_verdict(r["rows"]) + "\n"
+    if r.get("plans"):
+        text += "\n" + env_plan_table(r["plans"], r["repeats"]) + "\n"
     if "phases" in r:
         text += "\n" + env_phase_table(r["phases"], r["rows"]) + "\n"
     return text
+
+
+def env_plan_table(plans: list, repeats: int) -> str:
+    """The vector env by plan of its batch (``plans`` of :data:`ENV_COST_DATA`: one thread, all
+    threads, and the plan the batch chose by itself; :attr:`quad_env.envs.batch.DroneBatch.plan`)."""
+    lines = [f"The vector env by the plan of its batch (`DroneBatch.plan`; zero residual, runs from a reset "
+             f"alternating the plans, the median of {repeats} rounds). Drone-steps per second:", "",
+             "| N | serial: the calling thread | parallel: all threads | faster | the batch chose |",
+             "| --- | --- | --- | --- | --- |"]
+    for entry in plans:
+        serial, parallel = entry["serial"], entry["parallel"]
+        faster = "serial" if serial >= parallel else "parallel"
+        lines.append(f"| {entry['n']} | {serial / 1e6:.3f} M | {parallel / 1e6:.3f} M | {faster}, "
+                     f"{max(serial, parallel) / min(serial, parallel):.2f} x | {entry['chosen']} |")
+    return "\n".join(lines)
 
 
 #: The phases of :data:`ENV_COST_DATA`'s breakdown (the loops of scripts/env_cost.py), in the

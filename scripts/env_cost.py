@@ -12,7 +12,9 @@ machine's noise hits all three alike, the drone-steps per second of
 * the vector env's ``step`` (``gym.make_vec("QuadTrackingResidual-v0", ...,
   vectorization_mode="vector_entry_point")``, zero residual, 50 steps from a reset),
 
-each the median of ``--repeats`` runs; then the cost of each phase of the environment kernel
+each the median of ``--repeats`` runs; then the vector env at a few N by each plan of its batch
+(``DroneBatch.plan``: one thread, or all threads) and the plan the batch chose by itself
+(:func:`plans`); then the cost of each phase of the environment kernel
 (:func:`quad_env.envs.kernels.env_blocks`) within real steps of 4096 drones on one thread, by the
 processor's time-stamp counter read between the phases (:func:`phase_profile`), beside the
 closed loop's cost per drone-step at (1 thread, 4096 drones). It writes the JSON that
@@ -41,6 +43,7 @@ sys.path.insert(0, str(ROOT))
 CONFIGS = ((1, 128), (1, 4096), (2, 4096))  # (threads, drones)
 CLOSED_STEPS = 300
 ENV_STEPS = 50
+PLAN_SIZES = (64, 256, 1024, 4096)  # drones of plans()
 
 
 def measure(threads: int, n: int, repeats: int) -> dict:
@@ -49,6 +52,7 @@ def measure(threads: int, n: int, repeats: int) -> dict:
     import quad_env  # noqa: F401
     from controllers import ARPTNSMC
     from quad_env.benchmark import DT, _timed_run, initial_states
+    from quad_env.envs.batch import PLAN_TRIALS
 
     numba.set_num_threads(threads)
     controller = ARPTNSMC()
@@ -61,7 +65,8 @@ def measure(threads: int, n: int, repeats: int) -> dict:
     raw = envs.unwrapped
     batch = raw.batch
     envs.reset(seed=0)
-    envs.step(actions)
+    for _ in range(2 * (PLAN_TRIALS + 1)):  # (and the batch times its plans: DroneBatch.plan)
+        envs.step(actions)
     rates = {"closed_loop": [], "env_kernel": [], "vector_env": []}
     for r in range(repeats):
         rates["closed_loop"].append(n * CLOSED_STEPS / _timed_run(controller, x0, CLOSED_STEPS * DT, 0))
@@ -76,9 +81,44 @@ def measure(threads: int, n: int, repeats: int) -> dict:
             envs.step(actions)
         rates["vector_env"].append(n * ENV_STEPS / (time.perf_counter() - start))
     envs.close()
-    row = {"threads": threads, "n": n, "block": int(batch.block)}
+    plan = batch.plan or "serial"  # (None: one thread, nothing to time)
+    block = batch.parallel_block(threads) if plan == "parallel" else batch.block
+    row = {"threads": threads, "n": n, "block": int(block), "plan": plan}
     row.update({k: statistics.median(v) for k, v in rates.items()})
     return row
+
+
+def plans(n: int, repeats: int) -> dict:
+    """Drone-steps per second of the vector env (``QuadTrackingResidual-v0``, zero residual) of
+    ``n`` drones by each plan of its batch (``DroneBatch.plan`` set to ``"serial"``, then
+    ``"parallel"``, in turn; runs of about a third of a second from a reset), the median of
+    ``repeats`` rounds each, and the plan the batch chose by itself over its first calls."""
+    import gymnasium as gym
+
+    import quad_env  # noqa: F401
+    from quad_env.envs.batch import PLAN_TRIALS, PLANS
+
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        envs = gym.make_vec("QuadTrackingResidual-v0", num_envs=n, vectorization_mode="vector_entry_point")
+    actions = np.zeros((n, 6), dtype=np.float32)
+    batch = envs.unwrapped.batch
+    envs.reset(seed=0)
+    for _ in range(2 * (PLAN_TRIALS + 1)):
+        envs.step(actions)
+    chosen = batch.plan
+    steps = max(ENV_STEPS, 300_000 // n)
+    rates = {name: [] for name in PLANS}
+    for r in range(repeats):
+        for name in PLANS:
+            batch.plan = name
+            envs.reset(seed=r)
+            start = time.perf_counter()
+            for _ in range(steps):
+                envs.step(actions)
+            rates[name].append(n * steps / (time.perf_counter() - start))
+    envs.close()
+    return {"n": n, "steps": steps, "chosen": chosen, **{name: statistics.median(v) for name, v in rates.items()}}
 
 
 def phase_profile(repeats: int, n: int = 4096, steps: int = 200) -> dict:
@@ -136,14 +176,19 @@ def main(argv=None) -> int:
 
     available = numba.config.NUMBA_NUM_THREADS
     rows = [measure(threads, n, args.repeats) for threads, n in CONFIGS if threads <= available]
+    numba.set_num_threads(available)
+    by_plan = [plans(n, args.repeats) for n in PLAN_SIZES] if available >= 2 else []
     phases = phase_profile(args.repeats)
     out = {**machine_facts(), "repeats": args.repeats, "closed_loop_steps": CLOSED_STEPS,
-           "env_steps": ENV_STEPS, "rows": rows, "phases": phases}
+           "env_steps": ENV_STEPS, "rows": rows, "plans": by_plan, "phases": phases}
     Path(args.out).write_text(json.dumps(out, indent=2) + "\n", encoding="utf-8")
     for row in rows:
         print(f"{row['threads']} thread(s), {row['n']} drones: closed {row['closed_loop'] / 1e6:.3f} M, "
               f"kernel {row['env_kernel'] / 1e6:.3f} M ({row['env_kernel'] / row['closed_loop']:.2f}), "
               f"vector env {row['vector_env'] / 1e6:.3f} M ({row['vector_env'] / row['closed_loop']:.2f})")
+    for entry in by_plan:
+        print(f"vector env, {entry['n']} drones: serial {entry['serial'] / 1e6:.3f} M, parallel "
+              f"{entry['parallel'] / 1e6:.3f} M drone-steps/s; the batch chose {entry['chosen']}")
     for name, ns in phases["ns_per_drone_step"].items():
         print(f"  {name:15s} {ns:7.1f} ns per drone-step")
     print(f"wrote {args.out}")

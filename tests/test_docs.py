@@ -106,6 +106,16 @@ def test_the_env_cost_verdict_names_one_share_when_the_rows_agree():
     assert "reaches 0.68 of the closed loop's rate, 0.68 in the benchmark's" in text and "0.68-0.68" not in text
 
 
+def test_the_env_plan_table_names_the_faster_plan_from_the_numbers():
+    from quad_env.benchmark import env_plan_table
+
+    text = env_plan_table([{"n": 64, "serial": 0.8e6, "parallel": 0.4e6, "chosen": "serial"},
+                           {"n": 4096, "serial": 2.0e6, "parallel": 3.0e6, "chosen": "serial"}], 5)
+    assert "| 64 | 0.800 M | 0.400 M | serial, 2.00 x | serial |" in text
+    assert "| 4096 | 2.000 M | 3.000 M | parallel, 1.50 x | serial |" in text  # (a wrong choice shows)
+    assert "median of 5 rounds" in text
+
+
 def test_the_env_phase_table_lists_every_phase_and_the_closed_loop():
     from quad_env.benchmark import ENV_PHASES, env_phase_table
 

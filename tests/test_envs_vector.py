@@ -290,13 +290,16 @@ def test_the_env_benchmark_alternates_vector_env_and_closed_loop_runs(monkeypatc
     timed = iter([1.0e6, 3.0e6, 1.0e6, 2.0e6])  # the vector env's calibration run, then its rounds
     monkeypatch.setattr(benchmark, "_timed_vector_run", lambda envs, actions, steps, seed: (
         order.append(("vector run", steps)), next(timed))[1])
+    from quad_env.envs.batch import PLAN_TRIALS
+
     vector, closed, ratio = benchmark._interleaved_rates(8, 2, 3, 1e-5)
     assert vector == 2.0e6 and closed == 2.0e6
     assert ratio == pytest.approx(1.0)  # median of 3/2, 1/1, 2/4 (the medians' ratio would say 1 too)
-    assert order[0] == ("vector", 8) and order[1] == ("closed", 8, None)  # warm-up step, calibration
-    assert order[2] == ("vector run", 2)  # the vector env's calibration, at the given steps
+    warm = 2 * (PLAN_TRIALS + 1)  # warm-up steps, in which the batch times its plans (DroneBatch.plan)
+    assert order[:warm] == [("vector", 8)] * warm and order[warm] == ("closed", 8, None)  # then calibration
+    assert order[warm + 1] == ("vector run", 2)  # the vector env's calibration, at the given steps
     # 1e-5 s at 1e6 drone-steps/s is a step and a bit: the given 2 steps are the least
-    assert order[3:] == [("vector run", 2), ("closed", 8, 77)] * 3
+    assert order[warm + 2:] == [("vector run", 2), ("closed", 8, 77)] * 3
     # runs of about target seconds, at most one episode (10 s at 100 Hz: 999 steps)
     order.clear()
     closed_rates = iter([1.0] * 4)
@@ -386,16 +389,19 @@ def test_vector_env_numbers_do_not_depend_on_the_threads():
         np.testing.assert_array_equal(a, b)
 
 
-def _recorded_run(env_id, kwargs, **config_fields) -> list:
+def _recorded_run(env_id, kwargs, plan=None, **config_fields) -> list:
     """What a vector env of 40 drones hands out over 150 steps of random actions from a seeded
     reset (episodes of 60 steps, so autoresets included), and its final states; its kernel
-    record (EnvConfig) must have the values ``config_fields`` give."""
+    record (EnvConfig) must have the values ``config_fields`` give; ``plan`` fixes its batch's
+    plan (DroneBatch.plan; None: the batch times the two)."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         vec = gym.make_vec(env_id, num_envs=40, vectorization_mode="vector_entry_point", max_episode_steps=60,
                            **kwargs)
     for field, value in config_fields.items():
         assert getattr(vec.unwrapped.batch.config, field) is value, field
+    if plan is not None:
+        vec.unwrapped.batch.plan = plan
     out = [vec.reset(seed=11)[0]]
     rng = np.random.default_rng(5)
     for _ in range(150):
@@ -445,6 +451,125 @@ def test_an_undisturbed_env_skips_the_disturbance_phase_with_the_same_numbers(en
         runs.append(_recorded_run(env_id, kwargs, disturbed=disturbed))
     for a, b in zip(*runs):
         np.testing.assert_array_equal(a, b)
+
+
+@pytest.mark.parametrize("env_id, kwargs", [
+    ("QuadTrackingResidual-v0", DELAY_KNOBS),
+    ("QuadTracking-v0", dict(dynamics="rotors", vehicle="crazyflie", dt=0.01, motor_tau=(0.01, 0.05),
+                             action_delay=1, sensor_noise=(0.01, 0.01, 0.02, 0.02))),
+])
+def test_the_serial_and_the_parallel_plan_give_the_same_numbers(env_id, kwargs):
+    """A vector env's batch runs serially (one thread, blocks of up to 128 drones) or in parallel
+    (all threads, narrower blocks: 10 drones here, in a scratch 40 wide), whichever it timed
+    faster (DroneBatch.plan): the same numbers, bit for bit, autoresets included."""
+    import numba
+
+    if numba.config.NUMBA_NUM_THREADS < 2:
+        pytest.skip("the parallel plan needs two threads")
+    runs = [_recorded_run(env_id, kwargs, plan=plan) for plan in ("serial", "parallel")]
+    for a, b in zip(*runs):
+        np.testing.assert_array_equal(a, b)
+
+
+def test_a_vector_env_times_both_plans_then_keeps_the_faster(monkeypatch):
+    import numba
+
+    import quad_env.envs.batch as batch_module
+
+    if numba.config.NUMBA_NUM_THREADS < 2:
+        pytest.skip("the plans differ only with two threads")
+    before = numba.get_num_threads()
+    numba.set_num_threads(2)
+    try:
+        vec = QuadTrackingResidualVectorEnv(40)
+        batch = vec.batch
+        assert batch.plan is None and batch.block == 40 and batch.parallel_block(2) == 10
+        ran = []
+        run = batch._run
+        monkeypatch.setattr(batch, "_run", lambda plan, *args: (ran.append(plan), run(plan, *args)))
+        monkeypatch.setattr(batch_module, "faster_plan", lambda trials: "parallel")
+        vec.reset(seed=0)
+        calls = 2 * (batch_module.PLAN_TRIALS + 1)
+        for _ in range(calls + 3):
+            vec.step(np.zeros((40, 6)))
+        assert ran[:calls] == ["serial", "parallel"] * (calls // 2)  # in turn
+        assert ran[calls:] == ["parallel"] * 4 and batch.plan == "parallel"
+        assert {len(t) for t in batch._trials.values()} == {batch_module.PLAN_TRIALS + 1}
+        batch.plan = "serial"
+        vec.step(np.zeros((40, 6)))
+        assert ran[-1] == "serial"
+        with pytest.raises(ValueError, match="plan must be one of serial, parallel or None"):
+            batch.plan = "fast"
+    finally:
+        numba.set_num_threads(before)
+
+
+def test_a_large_batch_runs_in_parallel_without_timing_the_plans():
+    import numba
+
+    from quad_env.envs.batch import PARALLEL_BLOCKS
+
+    if numba.config.NUMBA_NUM_THREADS < 2:
+        pytest.skip("the plans differ only with two threads")
+    before = numba.get_num_threads()
+    numba.set_num_threads(2)
+    try:
+        vec = QuadTrackingResidualVectorEnv(128 * PARALLEL_BLOCKS)
+        assert vec.batch.n_blocks == PARALLEL_BLOCKS and vec.batch.plan is None
+        vec.reset(seed=0)
+        assert vec.batch.plan == "parallel" and not any(vec.batch._trials.values())
+        small = QuadTrackingResidualVectorEnv(128 * (PARALLEL_BLOCKS - 1))  # (7 blocks)
+        small.reset(seed=0)
+        assert small.batch.plan is None and sum(map(len, small.batch._trials.values())) == 1
+    finally:
+        numba.set_num_threads(before)
+
+
+def test_the_faster_plan_is_the_one_of_the_smaller_median():
+    from quad_env.envs.batch import faster_plan
+
+    assert faster_plan({"serial": [3.0, 1.0, 9.0], "parallel": [2.0, 2.5, 0.1]}) == "parallel"
+    assert faster_plan({"serial": [1.0, 1.0, 9.0], "parallel": [2.0, 2.5, 0.1]}) == "serial"
+
+
+def test_a_single_environment_and_a_batch_of_one_thread_run_serially():
+    import numba
+
+    env = gym.make("QuadTrackingResidual-v0")
+    batch = env.unwrapped._batch
+    assert batch.plan == "serial"
+    with pytest.raises(ValueError, match="runs serially"):
+        batch.plan = "parallel"
+    before = numba.get_num_threads()
+    numba.set_num_threads(1)
+    try:
+        vec = QuadTrackingResidualVectorEnv(40)
+        vec.reset(seed=0)
+        for _ in range(20):
+            vec.step(np.zeros((40, 6)))
+        assert vec.batch.plan is None and not any(vec.batch._trials.values())  # (one thread: nothing to time)
+    finally:
+        numba.set_num_threads(before)
+
+
+def test_a_strided_reset_mask_resets_as_its_contiguous_copy():
+    """The serial plan calls the kernel compiled for C-contiguous arrays; a caller's strided mask
+    goes through the dispatcher instead, with the same result."""
+    outs = []
+    for strided in (False, True):
+        vec = QuadTrackingResidualVectorEnv(6, autoreset_mode="Disabled")
+        vec.batch.plan = "serial"
+        vec.reset(seed=1)
+        for _ in range(3):
+            vec.step(np.full((6, 6), 0.2))
+        wide = np.zeros(12, dtype=np.bool_)
+        wide[[0, 6]] = True  # drones 0 and 3 of wide[::2]
+        mask = wide[::2] if strided else wide[::2].copy()
+        assert mask.flags.c_contiguous is not strided
+        obs, _ = vec.reset(seed=9, options={"reset_mask": mask})
+        outs.append((obs, vec.batch.x.copy()))
+    np.testing.assert_array_equal(outs[0][0], outs[1][0])
+    np.testing.assert_array_equal(outs[0][1], outs[1][1])
 
 
 def test_the_disturbance_phase_runs_exactly_where_a_disturbance_acts():

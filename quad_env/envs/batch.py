@@ -5,13 +5,16 @@ allocated once): :meth:`DroneBatch.write_episode` stores a drawn
 :class:`~quad_env.envs.episode.Episode` in drone i's lanes, :meth:`DroneBatch.run` resets the
 drones of one mask and steps those of another in a single compiled call. The single
 environments hold a batch of one drone (run in the calling thread), the vector environment a
-batch of N (blocks of drones on all cores). Output arrays are overwritten by each call:
-callers copy what they hand out, or give a call that writes every drone fresh ones
-(:meth:`DroneBatch.renew_outputs`) and hand those out. The properties give drone-major views
-((N, 12), (N, 6)).
+batch of N, in blocks of drones run on the calling thread or on all cores
+(:attr:`DroneBatch.plan`). Output arrays are overwritten by each call: callers copy what they
+hand out, or give a call that writes every drone fresh ones (:meth:`DroneBatch.renew_outputs`)
+and hand those out. The properties give drone-major views ((N, 12), (N, 6)).
 """
 
 from __future__ import annotations
+
+import statistics
+import time
 
 import numba
 import numpy as np
@@ -22,7 +25,7 @@ from quad_env import _numba_cache
 from quad_env.envs import kernels
 from quad_env.envs.core import EnvParams, build_config, paper_initial_states
 from quad_env.envs.episode import Episode, draw_episode
-from quad_env.loop import block_size, lane_width
+from quad_env.loop import BLOCK_SIZE, lane_width
 from quad_env.model import PAPER_PLANT
 from quad_env.parallel import run_blocks, thread_count
 from quad_env.params import PlantParams
@@ -40,6 +43,21 @@ COMPILE_NOTICE = ("quad_env: compiling the environment's kernels for this config
 _COMPILE_LISTENER = _numba_cache.CompileNotice(COMPILE_NOTICE, modules="quad_env.envs")
 event.register("numba:compile", _COMPILE_LISTENER)  # (once per process: a module runs once)
 
+#: How a batch's calls run (:attr:`DroneBatch.plan`): on the calling thread, in blocks of up to
+#: :data:`quad_env.loop.BLOCK_SIZE` drones, or on all threads, in blocks of
+#: :meth:`DroneBatch.parallel_block` drones.
+PLANS = ("serial", "parallel")
+
+#: Calls of a vector env's batch that time each plan (after one untimed call of each), in turn;
+#: the plan whose median is the smaller runs from then on (:attr:`DroneBatch.plan`).
+PLAN_TRIALS = 5
+
+#: A batch of at least this many serial blocks (1024 drones) runs in parallel without timing
+#: the plans (the parallel plan was the faster there on every configuration measured: the
+#: env-cost block of docs/PERFORMANCE.md times both at 1024 and 4096 drones), so that a moment
+#: of load on one core cannot make it choose the serial plan for good.
+PARALLEL_BLOCKS = 8
+
 
 def _entry_point(function, *args):
     """``function(*args)`` (compiles or loads the numba function for these argument types), then
@@ -48,6 +66,11 @@ def _entry_point(function, *args):
     function(*args)
     compiled = function.overloads.get(tuple(numba.typeof(a) for a in args))
     return function if compiled is None else compiled.entry_point
+
+
+def faster_plan(trials: dict) -> str:
+    """The plan (:data:`PLANS`) of the smaller median time in ``trials`` (plan: call times)."""
+    return min(PLANS, key=lambda name: (statistics.median(trials[name]), name))
 
 
 class DroneBatch:
@@ -106,7 +129,11 @@ class DroneBatch:
         self._none = np.zeros(n, dtype=np.bool_)
         self._no_action = np.zeros((n, 6))
         self.control_size = params.control_size
-        self.block = block_size(n) if self.parallel else max(1, n)
+        # the serial plan's blocks: as wide as the closed loop's where the batch allows (a block
+        # costs a call a few microseconds whatever its width: the set-up of the loops of every
+        # phase); the parallel plan's are narrower where the batch is small (parallel_block).
+        # Every thread's scratch is one serial block wide.
+        self.block = min(BLOCK_SIZE, max(1, n)) if self.parallel else max(1, n)
         self.n_blocks = -(-n // self.block)
         self._n_held = n_held
         self._thread_data: list = []
@@ -114,6 +141,8 @@ class DroneBatch:
         self._serial = None
         self._set_outputs = None
         self._blocks = np.array([0, self.n_blocks], dtype=np.int64)
+        self._plan = None if self.parallel else "serial"
+        self._trials: dict = {name: [] for name in PLANS}
 
     def _scratch(self, width: int) -> kernels.EnvScratch:
         """Scratch lanes for a block of ``width`` drones (:func:`kernels.env_blocks`).
@@ -187,22 +216,78 @@ class DroneBatch:
         """One compiled call: reset the drones of ``reset``, step those of ``active`` with
         ``action`` (N, 6) float64 (the kernel clips it to [-1, 1]); the others are left as they are.
 
-        ``reset`` and ``active`` are (N,) bool arrays, ``action`` a C-contiguous (N, 6) float64
-        array (the environments' own buffers): the serial call goes straight to the kernel
-        compiled for those types (:meth:`_serial_kernel`)."""
+        ``reset`` and ``active`` are (N,) bool arrays, ``action`` an (N, 6) float64 array (the
+        environments' own buffers). The call runs by :attr:`plan`; serially, a call with
+        C-contiguous arrays goes straight to the kernel compiled for those types
+        (:meth:`_serial_kernel`)."""
         reset = self._none if reset is None else reset
         active = self._none if active is None else active
         action = self._no_action if action is None else action
-        if self.parallel:
-            threads = min(thread_count(), self.n_blocks)
-            run_blocks(kernels.env_blocks, self.n_blocks, self.block, reset, active, action, None,
-                       per_thread=self.thread_data(threads), threads=threads)
+        threads = thread_count() if self.parallel and self.n > 8 else 1  # (n <= 8: one parallel block)
+        plan = self._plan if threads > 1 else "serial"
+        if plan is None and self.n_blocks >= PARALLEL_BLOCKS:
+            self._plan = plan = "parallel"
+        if plan is None:  # (timing the plans in turn: plan)
+            plan = PLANS[sum(len(t) for t in self._trials.values()) % 2]
+            start = time.perf_counter()
+            self._run(plan, threads, reset, active, action)
+            self._trials[plan].append(time.perf_counter() - start)
+            if all(len(t) > PLAN_TRIALS for t in self._trials.values()):
+                self._plan = faster_plan({k: t[1:] for k, t in self._trials.items()})  # (the first: untimed)
         else:
+            self._run(plan, threads, reset, active, action)
+
+    def _run(self, plan: str, threads: int, reset, active, action) -> None:
+        """One call of :meth:`run` by ``plan`` (:data:`PLANS`), on ``threads`` threads if parallel."""
+        if plan == "parallel":
+            block = self.parallel_block(threads)
+            n_blocks = -(-self.n // block)
+            threads = min(threads, n_blocks)
+            run_blocks(kernels.env_blocks, n_blocks, block, reset, active, action, None,
+                       per_thread=self.thread_data(threads), threads=threads)
+        elif reset.flags.c_contiguous and active.flags.c_contiguous and action.flags.c_contiguous:
             if self._serial is None:
                 self._serial = self._serial_kernel(reset, active, action)
             blocks = self._blocks
             blocks[0] = 0  # (the counter the one thread claims its blocks from)
             self._serial(blocks, self.block, reset, active, action, None, self.data)
+        else:  # (a caller's strided mask: the dispatcher, which types it; the entry point is for C arrays)
+            kernels.env_blocks(np.array([0, self.n_blocks], dtype=np.int64), self.block, reset, active, action,
+                               None, self.data)
+
+    @property
+    def plan(self) -> str | None:
+        """How the calls run: ``"serial"`` (on the calling thread, in blocks of :attr:`block`
+        drones) or ``"parallel"`` (on all threads, in blocks of :meth:`parallel_block`); None
+        while a vector env's batch of fewer than :data:`PARALLEL_BLOCKS` blocks is still timing
+        the two (its first ``2 (PLAN_TRIALS + 1)`` calls with several threads, in turn; then the
+        faster, :func:`faster_plan`); a larger batch's is ``"parallel"`` from its first call with
+        several threads. A single environment's is ``"serial"``. Set it to fix a plan (None:
+        choose again).
+
+        The plan changes no number (each drone's step is its own, whatever its block and
+        thread); only the time. A call on several threads pays for the hand-off to the pool
+        thread and back, tens of microseconds on the 2-core machine of docs/PERFORMANCE.md,
+        and for the second core's slower blocks; for a small batch of light drones that is more
+        than the second core gains, for a large batch or a costly step (the rotor plant's
+        substeps) much less.
+        """
+        return self._plan
+
+    @plan.setter
+    def plan(self, value: str | None) -> None:
+        if value is not None and value not in PLANS:
+            raise ValueError(f"plan must be one of {', '.join(PLANS)} or None, got {value!r}")
+        if value == "parallel" and not self.parallel:
+            raise ValueError("a single environment's batch runs serially")
+        self._plan = value
+        self._trials = {name: [] for name in PLANS}
+
+    def parallel_block(self, threads: int) -> int:
+        """Drones per block of the parallel plan on ``threads`` threads: at least two blocks per
+        thread where the batch allows (the threads claim them one at a time, so a thread that
+        the machine slows takes fewer), at most :attr:`block` (the scratch's width), at least 8."""
+        return int(min(self.block, max(8, -(-self.n // (2 * threads)))))
 
     def _serial_kernel(self, reset, active, action):
         """:func:`kernels.env_blocks` compiled for this batch's argument types, called without

@@ -60,15 +60,17 @@ def _single_env_rate(steps: int, repeats: int) -> float:
 
 def _vector_env(n: int, **kwargs):
     """(envs, zero actions): ``gym.make_vec`` of :data:`ENV_ID` with n drones, reset and stepped
-    once (compiles or loads the kernels)."""
+    until its batch has chosen its plan (compiles or loads the kernels)."""
     import gymnasium as gym
 
     import quad_env  # noqa: F401
+    from quad_env.envs.batch import PLAN_TRIALS
 
     envs = gym.make_vec(ENV_ID, num_envs=n, vectorization_mode="vector_entry_point", **kwargs)
     actions = np.zeros((n, 6), dtype=np.float32)
     envs.reset(seed=0)
-    envs.step(actions)  # warm-up
+    for _ in range(2 * (PLAN_TRIALS + 1)):  # warm-up, and the batch's timing of its plans (DroneBatch.plan)
+        envs.step(actions)
     return envs, actions
 
 
