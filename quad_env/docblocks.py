@@ -56,6 +56,7 @@ BLOCKS: tuple[Block, ...] = (
     Block("rotor-benchmark-geometric", "docs/RESIDUAL_RL.md", "agents.rotor_geometric:markdown"),
     Block("rotor-benchmark-shield", "docs/RESIDUAL_RL.md", "agents.rotor_shield:markdown"),
     Block("performance", "README.md", "quad_env.benchmark:readme_table"),
+    Block("bench-console", "README.md", "quad_env.commands.bench:readme_console"),
     Block("performance", "docs/ENVIRONMENTS.md", "quad_env.benchmark:readme_table"),
     Block("peer-comparison", "docs/PERFORMANCE.md", "quad_env.benchmark:peer_table"),
     Block("operation-count", "docs/PERFORMANCE.md", "quad_env.benchmark:operation_table"),
