@@ -144,12 +144,9 @@ BENCH_DATA = "docs/data/bench.json"
 
 def readme_table() -> str:
     """The README's performance table, from :data:`BENCH_DATA` (a generated doc block)."""
-    import json
+    from quad_env import docblocks
 
-    from quad_env.docblocks import ROOT
-
-    with open(ROOT / BENCH_DATA, encoding="utf-8") as handle:
-        r = json.load(handle)
+    r = docblocks.data(BENCH_DATA)
 
     def rate(x):
         return f"{x / 1e6:.2f} M" if x >= 1e6 else f"{x:,.0f}"
@@ -233,12 +230,9 @@ PEER_DATA = "docs/data/peer_comparison.json"
 
 def peer_table() -> str:
     """docs/PERFORMANCE.md's side-by-side table, from :data:`PEER_DATA` (a generated doc block)."""
-    import json
+    from quad_env import docblocks
 
-    from quad_env.docblocks import ROOT
-
-    with open(ROOT / PEER_DATA, encoding="utf-8") as handle:
-        r = json.load(handle)
+    r = docblocks.data(PEER_DATA)
 
     def cell(x):
         return "–" if x is None else (f"{x / 1e6:.2f} M" if x >= 1e6 else f"{x:,.0f}")
@@ -254,8 +248,7 @@ def peer_table() -> str:
         lines.append(f"| {row['n']} | {cell(row['closed_loop'])} | {cell(row.get('vector_env'))} | {cell(peer)} "
                      f"| {ratio} | {share} |")
     here = next((x.get("crazyflow") for x in r["rows"] if x["n"] == 4096), None)
-    with open(ROOT / BENCH_DATA, encoding="utf-8") as handle:
-        bench = json.load(handle)
+    bench = docblocks.data(BENCH_DATA)
     there = next((x["drone_steps_per_s"] for x in bench.get("peer", {}).get("batch", []) if x["n"] == 4096), None)
     if here and there:
         lines += ["", f"crazyflow's rate at 4096 drones in this run: {cell(here)}; in the README's `quadtrack bench` "
@@ -271,12 +264,9 @@ ENV_COST_DATA = "docs/data/env_cost.json"
 def env_cost_table() -> str:
     """docs/PERFORMANCE.md's vector env against the closed loop by threads and drones, from
     :data:`ENV_COST_DATA` (a generated doc block)."""
-    import json
+    from quad_env import docblocks
 
-    from quad_env.docblocks import ROOT
-
-    with open(ROOT / ENV_COST_DATA, encoding="utf-8") as handle:
-        r = json.load(handle)
+    r = docblocks.data(ENV_COST_DATA)
     lines = [f"`python scripts/env_cost.py` on {r['date']}, {machine_label(r)}, {r['cpus']} CPUs (median of "
              f"{r['repeats']} interleaved runs). Drone-steps per second:", "",
              "| threads | N | plan, block | closed loop | env kernel | vector env | kernel / closed loop "
@@ -382,14 +372,10 @@ OPERATION_DATA = "docs/data/operation_count.json"
 def operation_table() -> str:
     """docs/PERFORMANCE.md's cost of a drone-step against the machine's peak, from
     :data:`OPERATION_DATA` and the closed loop's rate at 4096 drones in :data:`PEER_DATA`."""
-    import json
+    from quad_env import docblocks
 
-    from quad_env.docblocks import ROOT
-
-    with open(ROOT / OPERATION_DATA, encoding="utf-8") as handle:
-        r = json.load(handle)
-    with open(ROOT / PEER_DATA, encoding="utf-8") as handle:
-        peer = json.load(handle)
+    r = docblocks.data(OPERATION_DATA)
+    peer = docblocks.data(PEER_DATA)
     blocks = r["blocks"]
     lines = [f"`python scripts/operation_count.py` on {r['date']}, {machine_label(r)}: floating-point operations "
              "(an FMA counts two) per call of each block, counted in its machine code, and per drone-step:", "",

@@ -17,11 +17,18 @@ typed into a doc by hand, or data regenerated without the docs, shows up.
 from __future__ import annotations
 
 import importlib
+import json
 import re
 from dataclasses import dataclass
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parent.parent
+
+
+def data(path: str):
+    """The JSON at ``path`` (from the repository root) that a renderer renders a block from."""
+    with open(ROOT / path, encoding="utf-8") as handle:
+        return json.load(handle)
 
 
 @dataclass(frozen=True)

@@ -52,7 +52,7 @@ def measure(threads: int, n: int, repeats: int) -> dict:
     import quad_env  # noqa: F401
     from controllers import ARPTNSMC
     from quad_env.benchmark import DT, _timed_run, initial_states
-    from quad_env.envs.batch import PLAN_TRIALS
+    from quad_env.envs.batch import PLAN_CALLS
 
     numba.set_num_threads(threads)
     controller = ARPTNSMC()
@@ -65,7 +65,7 @@ def measure(threads: int, n: int, repeats: int) -> dict:
     raw = envs.unwrapped
     batch = raw.batch
     envs.reset(seed=0)
-    for _ in range(2 * (PLAN_TRIALS + 1)):  # (and the batch times its plans: DroneBatch.plan)
+    for _ in range(PLAN_CALLS):  # (and the batch times its plans: DroneBatch.plan)
         envs.step(actions)
     rates = {"closed_loop": [], "env_kernel": [], "vector_env": []}
     for r in range(repeats):
@@ -96,7 +96,7 @@ def plans(n: int, repeats: int) -> dict:
     import gymnasium as gym
 
     import quad_env  # noqa: F401
-    from quad_env.envs.batch import PLAN_TRIALS, PLANS
+    from quad_env.envs.batch import PLAN_CALLS, PLANS
 
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
@@ -104,7 +104,7 @@ def plans(n: int, repeats: int) -> dict:
     actions = np.zeros((n, 6), dtype=np.float32)
     batch = envs.unwrapped.batch
     envs.reset(seed=0)
-    for _ in range(2 * (PLAN_TRIALS + 1)):
+    for _ in range(PLAN_CALLS):
         envs.step(actions)
     chosen = batch.plan
     steps = max(ENV_STEPS, 300_000 // n)

@@ -87,13 +87,10 @@ def format_table(results: dict) -> str:
 def readme_console() -> str:
     """The README's example of ``quadtrack bench``'s output: :func:`format_table` of the run saved
     in :data:`quad_env.benchmark.BENCH_DATA` (a generated doc block)."""
-    import json
-
+    from quad_env import docblocks
     from quad_env.benchmark import BENCH_DATA
-    from quad_env.docblocks import ROOT
 
-    with open(ROOT / BENCH_DATA, encoding="utf-8") as handle:
-        results = json.load(handle)
+    results = docblocks.data(BENCH_DATA)
     return ("```\n$ quadtrack bench --save docs/data/bench.json --peer-python PYTHON\n" + format_table(results)
             + f"\n```\n\n({results['date']}, the run of the table under Performance.)\n")
 

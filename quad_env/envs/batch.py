@@ -52,6 +52,10 @@ PLANS = ("serial", "parallel")
 #: the plan whose median is the smaller runs from then on (:attr:`DroneBatch.plan`).
 PLAN_TRIALS = 5
 
+#: The calls a vector env's batch takes to choose its plan that way (an untimed one and
+#: :data:`PLAN_TRIALS` of each plan): step a new env this often before timing it.
+PLAN_CALLS = 2 * (PLAN_TRIALS + 1)
+
 #: A batch of at least this many serial blocks (1024 drones) runs in parallel without timing
 #: the plans (the parallel plan was the faster there on every configuration measured: the
 #: env-cost block of docs/PERFORMANCE.md times both at 1024 and 4096 drones), so that a moment
@@ -232,7 +236,7 @@ class DroneBatch:
             start = time.perf_counter()
             self._run(plan, threads, reset, active, action)
             self._trials[plan].append(time.perf_counter() - start)
-            if all(len(t) > PLAN_TRIALS for t in self._trials.values()):
+            if sum(len(t) for t in self._trials.values()) == PLAN_CALLS:
                 self._plan = faster_plan({k: t[1:] for k, t in self._trials.items()})  # (the first: untimed)
         else:
             self._run(plan, threads, reset, active, action)
@@ -245,22 +249,24 @@ class DroneBatch:
             threads = min(threads, n_blocks)
             run_blocks(kernels.env_blocks, n_blocks, block, reset, active, action, None,
                        per_thread=self.thread_data(threads), threads=threads)
-        elif reset.flags.c_contiguous and active.flags.c_contiguous and action.flags.c_contiguous:
-            if self._serial is None:
-                self._serial = self._serial_kernel(reset, active, action)
+        else:
+            # the compiled entry point is for C-contiguous arrays; a caller's strided mask goes
+            # through the dispatcher, which types it
+            kernel = kernels.env_blocks
+            if reset.flags.c_contiguous and active.flags.c_contiguous and action.flags.c_contiguous:
+                if self._serial is None:
+                    self._serial = self._serial_kernel(reset, active, action)
+                kernel = self._serial
             blocks = self._blocks
             blocks[0] = 0  # (the counter the one thread claims its blocks from)
-            self._serial(blocks, self.block, reset, active, action, None, self.data)
-        else:  # (a caller's strided mask: the dispatcher, which types it; the entry point is for C arrays)
-            kernels.env_blocks(np.array([0, self.n_blocks], dtype=np.int64), self.block, reset, active, action,
-                               None, self.data)
+            kernel(blocks, self.block, reset, active, action, None, self.data)
 
     @property
     def plan(self) -> str | None:
         """How the calls run: ``"serial"`` (on the calling thread, in blocks of :attr:`block`
         drones) or ``"parallel"`` (on all threads, in blocks of :meth:`parallel_block`); None
         while a vector env's batch of fewer than :data:`PARALLEL_BLOCKS` blocks is still timing
-        the two (its first ``2 (PLAN_TRIALS + 1)`` calls with several threads, in turn; then the
+        the two (its first :data:`PLAN_CALLS` calls with several threads, in turn; then the
         faster, :func:`faster_plan`); a larger batch's is ``"parallel"`` from its first call with
         several threads. A single environment's is ``"serial"``. Set it to fix a plan (None:
         choose again).

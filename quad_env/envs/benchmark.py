@@ -64,12 +64,12 @@ def _vector_env(n: int, **kwargs):
     import gymnasium as gym
 
     import quad_env  # noqa: F401
-    from quad_env.envs.batch import PLAN_TRIALS
+    from quad_env.envs.batch import PLAN_CALLS
 
     envs = gym.make_vec(ENV_ID, num_envs=n, vectorization_mode="vector_entry_point", **kwargs)
     actions = np.zeros((n, 6), dtype=np.float32)
     envs.reset(seed=0)
-    for _ in range(2 * (PLAN_TRIALS + 1)):  # warm-up, and the batch's timing of its plans (DroneBatch.plan)
+    for _ in range(PLAN_CALLS):  # warm-up, and the batch's timing of its plans (DroneBatch.plan)
         envs.step(actions)
     return envs, actions
 
