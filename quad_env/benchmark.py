@@ -288,15 +288,23 @@ def env_cost_table() -> str:
 def env_plan_table(plans: list, repeats: int) -> str:
     """The vector env by plan of its batch (``plans`` of :data:`ENV_COST_DATA`: one thread, all
     threads, and the plan the batch chose by itself; :attr:`quad_env.envs.batch.DroneBatch.plan`)."""
+    pool = all("pool" in entry for entry in plans)
     lines = [f"The vector env by the plan of its batch (`DroneBatch.plan`; zero residual, runs from a reset "
              f"alternating the plans, the median of {repeats} rounds). Drone-steps per second:", "",
-             "| N | serial: the calling thread | parallel: all threads | faster | the batch chose |",
-             "| --- | --- | --- | --- | --- |"]
+             "| N | serial: the calling thread | parallel: all threads | faster | the batch chose |"
+             + (" parallel, through a thread pool at every call | helpers / pool (paired) |" if pool else ""),
+             "| --- | --- | --- | --- | --- |" + (" --- | --- |" if pool else "")]
     for entry in plans:
         serial, parallel = entry["serial"], entry["parallel"]
         faster = "serial" if serial >= parallel else "parallel"
         lines.append(f"| {entry['n']} | {serial / 1e6:.3f} M | {parallel / 1e6:.3f} M | {faster}, "
-                     f"{max(serial, parallel) / min(serial, parallel):.2f} x | {entry['chosen']} |")
+                     f"{max(serial, parallel) / min(serial, parallel):.2f} x | {entry['chosen']} |"
+                     + (f" {entry['pool'] / 1e6:.3f} M | {entry['pool_ratio']:.2f} x |" if pool else ""))
+    if pool:
+        lines += ["", "The parallel plan hands its blocks to helper threads that serve successive calls from "
+                  "inside the kernel (`DroneBatch.handoff = \"served\"`, `quad_env.parallel.ServedBlocks`); "
+                  "the pool column is the hand-off before 2026-12-24, each call submitted to a thread pool "
+                  "(`\"pool\"`), its runs alternating with the served ones."]
     return "\n".join(lines)
 
 

@@ -13,8 +13,8 @@ machine's noise hits all three alike, the drone-steps per second of
   vectorization_mode="vector_entry_point")``, zero residual, 50 steps from a reset),
 
 each the median of ``--repeats`` runs; then the vector env at a few N by each plan of its batch
-(``DroneBatch.plan``: one thread, or all threads) and the plan the batch chose by itself
-(:func:`plans`); then the cost of each phase of the environment kernel
+(``DroneBatch.plan``: one thread, or all threads; the latter also through a thread pool,
+``DroneBatch.handoff``) and the plan the batch chose by itself (:func:`plans`); then the cost of each phase of the environment kernel
 (:func:`quad_env.envs.kernels.env_blocks`) within real steps of 4096 drones on one thread, by the
 processor's time-stamp counter read between the phases (:func:`phase_profile`), beside the
 closed loop's cost per drone-step at (1 thread, 4096 drones). It writes the JSON that
@@ -92,7 +92,10 @@ def plans(n: int, repeats: int) -> dict:
     """Drone-steps per second of the vector env (``QuadTrackingResidual-v0``, zero residual) of
     ``n`` drones by each plan of its batch (``DroneBatch.plan`` set to ``"serial"``, then
     ``"parallel"``, in turn; runs of about a third of a second from a reset), the median of
-    ``repeats`` rounds each, and the plan the batch chose by itself over its first calls."""
+    ``repeats`` rounds each, and the plan the batch chose by itself over its first calls; with
+    the parallel plan's runs alternate runs of it handing its blocks to a thread pool at every
+    call (``DroneBatch.handoff = "pool"``, the hand-off before 2026-12-24), and ``"pool_ratio"``
+    is the median of the rounds' paired ratios (served helpers / pool)."""
     import gymnasium as gym
 
     import quad_env  # noqa: F401
@@ -108,17 +111,21 @@ def plans(n: int, repeats: int) -> dict:
         envs.step(actions)
     chosen = batch.plan
     steps = max(ENV_STEPS, 300_000 // n)
-    rates = {name: [] for name in PLANS}
+    runs = (*PLANS, "pool")
+    rates = {name: [] for name in runs}
     for r in range(repeats):
-        for name in PLANS:
-            batch.plan = name
+        for name in runs:
+            batch.plan = "parallel" if name == "pool" else name
+            batch.handoff = "pool" if name == "pool" else "served"
             envs.reset(seed=r)
             start = time.perf_counter()
             for _ in range(steps):
                 envs.step(actions)
             rates[name].append(n * steps / (time.perf_counter() - start))
     envs.close()
-    return {"n": n, "steps": steps, "chosen": chosen, **{name: statistics.median(v) for name, v in rates.items()}}
+    pool_ratio = statistics.median(p / q for p, q in zip(rates["parallel"], rates["pool"]))
+    return {"n": n, "steps": steps, "chosen": chosen, **{name: statistics.median(v) for name, v in rates.items()},
+            "pool_ratio": pool_ratio}
 
 
 def phase_profile(repeats: int, n: int = 4096, steps: int = 200) -> dict:
@@ -143,7 +150,7 @@ def phase_profile(repeats: int, n: int = 4096, steps: int = 200) -> dict:
     clock = np.zeros(len(CLOCK_PHASES) + 1, dtype=np.uint64)  # (the last slot: the last reading)
     counter = np.array([0, batch.n_blocks], dtype=np.int64)
     envs.reset(seed=0)
-    env_blocks(counter, batch.block, reset, active, action, clock, data)  # compile
+    env_blocks(counter, batch.block, reset, active, action, clock, data, 0)  # compile
     best = None
     for r in range(repeats):
         envs.reset(seed=r)
@@ -151,7 +158,7 @@ def phase_profile(repeats: int, n: int = 4096, steps: int = 200) -> dict:
         start = time.perf_counter()
         for _ in range(steps):
             counter[0] = 0
-            env_blocks(counter, batch.block, reset, active, action, clock, data)
+            env_blocks(counter, batch.block, reset, active, action, clock, data, 0)
         wall = time.perf_counter() - start
         if best is None or wall < best[0]:
             best = (wall, clock[:-1].astype(np.float64))
@@ -188,7 +195,8 @@ def main(argv=None) -> int:
               f"vector env {row['vector_env'] / 1e6:.3f} M ({row['vector_env'] / row['closed_loop']:.2f})")
     for entry in by_plan:
         print(f"vector env, {entry['n']} drones: serial {entry['serial'] / 1e6:.3f} M, parallel "
-              f"{entry['parallel'] / 1e6:.3f} M drone-steps/s; the batch chose {entry['chosen']}")
+              f"{entry['parallel'] / 1e6:.3f} M drone-steps/s (through the pool {entry['pool'] / 1e6:.3f} M, "
+              f"paired {entry['pool_ratio']:.2f} x); the batch chose {entry['chosen']}")
     for name, ns in phases["ns_per_drone_step"].items():
         print(f"  {name:15s} {ns:7.1f} ns per drone-step")
     print(f"wrote {args.out}")

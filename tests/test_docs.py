@@ -113,7 +113,10 @@ def test_the_env_plan_table_names_the_faster_plan_from_the_numbers():
                            {"n": 4096, "serial": 2.0e6, "parallel": 3.0e6, "chosen": "serial"}], 5)
     assert "| 64 | 0.800 M | 0.400 M | serial, 2.00 x | serial |" in text
     assert "| 4096 | 2.000 M | 3.000 M | parallel, 1.50 x | serial |" in text  # (a wrong choice shows)
-    assert "median of 5 rounds" in text
+    assert "median of 5 rounds" in text and "thread pool" not in text
+    text = env_plan_table([{"n": 1024, "serial": 2.0e6, "parallel": 2.5e6, "chosen": "parallel",
+                            "pool": 2.2e6, "pool_ratio": 1.12}], 5)
+    assert "| 1024 | 2.000 M | 2.500 M | parallel, 1.25 x | parallel | 2.200 M | 1.12 x |" in text
 
 
 def test_the_env_phase_table_lists_every_phase_and_the_closed_loop():
@@ -165,7 +168,7 @@ def test_the_clocked_kernel_that_env_cost_times_steps_as_the_environment_kernel(
     for k in range(steps):
         plain.unwrapped.batch.step(actions[k])
         env_blocks(np.array([0, batch.n_blocks], dtype=np.int64), batch.block, reset, active, actions[k], clock,
-                   data)
+                   data, 0)
     for a, b in zip(plain.unwrapped.batch.outputs, batch.outputs):
         np.testing.assert_array_equal(a, b)
     np.testing.assert_array_equal(plain.unwrapped.batch.x, batch.x)

@@ -389,22 +389,28 @@ def test_vector_env_numbers_do_not_depend_on_the_threads():
         np.testing.assert_array_equal(a, b)
 
 
-def _recorded_run(env_id, kwargs, plan=None, **config_fields) -> list:
+def _recorded_run(env_id, kwargs, plan=None, handoff="served", pause_every=0, **config_fields) -> list:
     """What a vector env of 40 drones hands out over 150 steps of random actions from a seeded
     reset (episodes of 60 steps, so autoresets included), and its final states; its kernel
     record (EnvConfig) must have the values ``config_fields`` give; ``plan`` fixes its batch's
-    plan (DroneBatch.plan; None: the batch times the two)."""
+    plan (DroneBatch.plan; None: the batch times the two), ``handoff`` the parallel plan's
+    hand-off (DroneBatch.handoff); with ``pause_every`` k, every k-th step waits until the
+    helper threads of the parallel plan have returned to the pool (they are woken again)."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore")
         vec = gym.make_vec(env_id, num_envs=40, vectorization_mode="vector_entry_point", max_episode_steps=60,
                            **kwargs)
     for field, value in config_fields.items():
         assert getattr(vec.unwrapped.batch.config, field) is value, field
+    batch = vec.unwrapped.batch
     if plan is not None:
-        vec.unwrapped.batch.plan = plan
+        batch.plan = plan
+    batch.handoff = handoff
     out = [vec.reset(seed=11)[0]]
     rng = np.random.default_rng(5)
-    for _ in range(150):
+    for k in range(150):
+        if pause_every and k % pause_every == 0 and batch._served is not None:
+            _wait_for_helpers(batch._served[1])
         obs, reward, terminated, truncated, info = vec.step(rng.uniform(-1.2, 1.2, vec.action_space.shape))
         out += [obs, reward, terminated, truncated, info["error"], info["control"]]
     out.append(vec.unwrapped.batch.x.copy())
@@ -461,14 +467,36 @@ def test_an_undisturbed_env_skips_the_disturbance_phase_with_the_same_numbers(en
 def test_the_serial_and_the_parallel_plan_give_the_same_numbers(env_id, kwargs):
     """A vector env's batch runs serially (one thread, blocks of up to 128 drones) or in parallel
     (all threads, narrower blocks: 10 drones here, in a scratch 40 wide), whichever it timed
-    faster (DroneBatch.plan): the same numbers, bit for bit, autoresets included."""
+    faster (DroneBatch.plan), and in parallel hands its blocks to helper threads that serve
+    successive calls or to a thread pool at every call (DroneBatch.handoff): the same numbers,
+    bit for bit, autoresets included, also when the helpers return to the pool between steps
+    and are woken again."""
     import numba
 
     if numba.config.NUMBA_NUM_THREADS < 2:
         pytest.skip("the parallel plan needs two threads")
-    runs = [_recorded_run(env_id, kwargs, plan=plan) for plan in ("serial", "parallel")]
-    for a, b in zip(*runs):
-        np.testing.assert_array_equal(a, b)
+    serial = _recorded_run(env_id, kwargs, plan="serial")
+    for handoff, pause_every in (("served", 0), ("served", 7), ("pool", 0)):
+        run = _recorded_run(env_id, kwargs, plan="parallel", handoff=handoff, pause_every=pause_every)
+        for a, b in zip(serial, run):
+            np.testing.assert_array_equal(a, b)
+
+
+def _wait_for_helpers(served, timeout=10.0):
+    """Until every helper of ``served`` (quad_env.parallel.ServedBlocks) has returned to the pool."""
+    import time
+
+    deadline = time.time() + timeout
+    while not all(f.done() for f in served._helpers.values()) and time.time() < deadline:
+        time.sleep(0.001)
+    assert all(f.done() for f in served._helpers.values())
+
+
+def test_an_invalid_handoff_is_an_error():
+    vec = QuadTrackingResidualVectorEnv(4)
+    with pytest.raises(ValueError, match="handoff must be one of served, pool"):
+        vec.batch.handoff = "threads"
+    vec.close()
 
 
 def test_a_vector_env_times_both_plans_then_keeps_the_faster(monkeypatch):

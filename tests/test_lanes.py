@@ -120,6 +120,9 @@ def test_run_blocks_hands_each_thread_its_own_item():
     assert seen == [((0, 5, 1), "t", "a")]
     with pytest.raises(ValueError, match="per_thread"):
         run_blocks(kernel, 5, "t", threads=2, per_thread=["a"])
+    seen.clear()  # a tuple item is spread over the last arguments
+    run_blocks(lambda blocks, mine, index: seen.append((mine, index)), 5, threads=2, per_thread=[("a", 0), ("b", 1)])
+    assert sorted(seen) == [("a", 0), ("b", 1)]
 
 
 @numba.njit(nogil=True)

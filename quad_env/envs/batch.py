@@ -16,7 +16,6 @@ from __future__ import annotations
 import statistics
 import time
 
-import numba
 import numpy as np
 from numba.core import event
 
@@ -27,7 +26,7 @@ from quad_env.envs.core import EnvParams, build_config, paper_initial_states
 from quad_env.envs.episode import Episode, draw_episode
 from quad_env.loop import BLOCK_SIZE, lane_width
 from quad_env.model import PAPER_PLANT
-from quad_env.parallel import run_blocks, thread_count
+from quad_env.parallel import ServedBlocks, compiled_entry, run_blocks, thread_count
 from quad_env.params import PlantParams
 from quad_env.plant import rk4_work
 from quad_env.rotors import ROTOR_PLANT, RotorParams, inverse_tau
@@ -48,6 +47,9 @@ event.register("numba:compile", _COMPILE_LISTENER)  # (once per process: a modul
 #: :meth:`DroneBatch.parallel_block` drones.
 PLANS = ("serial", "parallel")
 
+#: How the parallel plan hands its blocks to the other threads (:attr:`DroneBatch.handoff`).
+HANDOFFS = ("served", "pool")
+
 #: Calls of a vector env's batch that time each plan (after one untimed call of each), in turn;
 #: the plan whose median is the smaller runs from then on (:attr:`DroneBatch.plan`).
 PLAN_TRIALS = 5
@@ -61,15 +63,6 @@ PLAN_CALLS = 2 * (PLAN_TRIALS + 1)
 #: env-cost block of docs/PERFORMANCE.md times both at 1024 and 4096 drones), so that a moment
 #: of load on one core cannot make it choose the serial plan for good.
 PARALLEL_BLOCKS = 8
-
-
-def _entry_point(function, *args):
-    """``function(*args)`` (compiles or loads the numba function for these argument types), then
-    the compiled function for those types itself, called without the dispatcher, which types
-    every argument of every call; the dispatcher if the compiled one is not found."""
-    function(*args)
-    compiled = function.overloads.get(tuple(numba.typeof(a) for a in args))
-    return function if compiled is None else compiled.entry_point
 
 
 def faster_plan(trials: dict) -> str:
@@ -132,6 +125,15 @@ class DroneBatch:
         self._all = np.ones(n, dtype=np.bool_)
         self._none = np.zeros(n, dtype=np.bool_)
         self._no_action = np.zeros((n, 6))
+        # the parallel plan's arguments: the same arrays at every call (ServedBlocks), which
+        # each call's masks are copied into; the actions are written into self.actions by the
+        # vector env itself (no copy)
+        self.actions = np.zeros((n, 6))
+        self._reset_mask = np.zeros(n, dtype=np.bool_)
+        self._active_mask = np.zeros(n, dtype=np.bool_)
+        self._masks_plain = False  # (they hold _none and _all)
+        self._served = None
+        self._handoff = "served"
         self.control_size = params.control_size
         # the serial plan's blocks: as wide as the closed loop's where the batch allows (a block
         # costs a call a few microseconds whatever its width: the set-up of the loops of every
@@ -244,11 +246,25 @@ class DroneBatch:
     def _run(self, plan: str, threads: int, reset, active, action) -> None:
         """One call of :meth:`run` by ``plan`` (:data:`PLANS`), on ``threads`` threads if parallel."""
         if plan == "parallel":
-            block = self.parallel_block(threads)
-            n_blocks = -(-self.n // block)
-            threads = min(threads, n_blocks)
-            run_blocks(kernels.env_blocks, n_blocks, block, reset, active, action, None,
-                       per_thread=self.thread_data(threads), threads=threads)
+            if self._handoff == "pool":
+                block = self.parallel_block(threads)
+                n_blocks = -(-self.n // block)
+                threads = min(threads, n_blocks)
+                per_thread = [(data, 0) for data in self.thread_data(threads)]
+                run_blocks(kernels.env_blocks, n_blocks, block, reset, active, action, None,
+                           per_thread=per_thread, threads=threads)
+                return
+            if self._served is None or self._served[0] != threads:
+                self._served = (threads, self._served_blocks(threads))
+            served = self._served[1]
+            plain = reset is self._none and active is self._all  # (a step of all drones: the common call)
+            if not (plain and self._masks_plain):
+                np.copyto(self._reset_mask, reset)
+                np.copyto(self._active_mask, active)
+                self._masks_plain = plain
+            if action is not self.actions and action is not self._no_action:  # (the latter: no drone steps)
+                np.copyto(self.actions, action)
+            served()
         else:
             # the compiled entry point is for C-contiguous arrays; a caller's strided mask goes
             # through the dispatcher, which types it
@@ -259,7 +275,17 @@ class DroneBatch:
                 kernel = self._serial
             blocks = self._blocks
             blocks[0] = 0  # (the counter the one thread claims its blocks from)
-            kernel(blocks, self.block, reset, active, action, None, self.data)
+            kernel(blocks, self.block, reset, active, action, None, self.data, 0)
+
+    def _served_blocks(self, threads: int) -> ServedBlocks:
+        """The parallel plan's calls on ``threads`` threads (:class:`quad_env.parallel.ServedBlocks`):
+        blocks of :meth:`parallel_block` drones, the batch's own masks and actions as arguments."""
+        block = self.parallel_block(threads)
+        n_blocks = -(-self.n // block)
+        args = (block, self._reset_mask, self._active_mask, self.actions, None)
+        if self._serial is None:
+            self._serial = self._serial_kernel(self._reset_mask, self._active_mask, self.actions)
+        return ServedBlocks(self._serial, n_blocks, threads, args, self.thread_data(min(threads, n_blocks)))
 
     @property
     def plan(self) -> str | None:
@@ -272,11 +298,15 @@ class DroneBatch:
         choose again).
 
         The plan changes no number (each drone's step is its own, whatever its block and
-        thread); only the time. A call on several threads pays for the hand-off to the pool
-        thread and back, tens of microseconds on the 2-core machine of docs/PERFORMANCE.md,
-        and for the second core's slower blocks; for a small batch of light drones that is more
-        than the second core gains, for a large batch or a costly step (the rotor plant's
-        substeps) much less.
+        thread); only the time. A call on several threads pays for handing the blocks to the
+        helper threads (:class:`quad_env.parallel.ServedBlocks`: a few microseconds while they
+        serve successive calls, tens when one is woken through the pool) and for the second
+        core's slower blocks; for a small batch of light drones that can be more than the second
+        core gains, for a large batch or a costly step (the rotor plant's substeps) much less.
+
+        The parallel plan's calls read the batch's own arrays (the helpers keep those of the
+        call that woke them): the masks are copied into them, and the actions into
+        :attr:`actions` unless they are that array (the vector env writes its actions there).
         """
         return self._plan
 
@@ -288,6 +318,21 @@ class DroneBatch:
             raise ValueError("a single environment's batch runs serially")
         self._plan = value
         self._trials = {name: [] for name in PLANS}
+
+    @property
+    def handoff(self) -> str:
+        """How the parallel plan hands the blocks to the other threads (:data:`HANDOFFS`):
+        ``"served"`` (the default; :class:`quad_env.parallel.ServedBlocks`: helper threads that
+        serve successive calls from inside the kernel) or ``"pool"`` (each call submitted to a
+        thread pool, :func:`quad_env.parallel.run_blocks`, as before 2026-12-24: what the
+        comparison of scripts/env_cost.py runs against). The same numbers either way."""
+        return self._handoff
+
+    @handoff.setter
+    def handoff(self, value: str) -> None:
+        if value not in HANDOFFS:
+            raise ValueError(f"handoff must be one of {', '.join(HANDOFFS)}, got {value!r}")
+        self._handoff = value
 
     def parallel_block(self, threads: int) -> int:
         """Drones per block of the parallel plan on ``threads`` threads: at least two blocks per
@@ -304,8 +349,8 @@ class DroneBatch:
         compiled entry point is looked up once. The dispatcher is kept if it is not found.
         """
         # (the call compiles or loads the kernel for these types and runs no block: [0, 0])
-        return _entry_point(kernels.env_blocks, np.zeros(2, dtype=np.int64), self.block, reset, active, action,
-                            None, self.data)
+        return compiled_entry(kernels.env_blocks, np.zeros(2, dtype=np.int64), self.block, reset, active, action,
+                            None, self.data, 0)
 
     def stepper(self, action: np.ndarray):
         """A function of no arguments that steps every drone with ``action`` (the caller's
@@ -322,7 +367,7 @@ class DroneBatch:
 
         def step() -> None:
             blocks[0] = 0
-            kernel(blocks, block, none, all_, action, None, data)
+            kernel(blocks, block, none, all_, action, None, data, 0)
         return step
 
     def renew_outputs(self, copy: bool = False) -> None:
@@ -338,7 +383,7 @@ class DroneBatch:
         make = (lambda a: a.copy()) if copy else self._empty
         self.outputs = outputs = kernels.EnvOutputs(*(make(a) for a in self.outputs))
         if self._set_outputs is None:  # (the dispatcher's typing of the ten arrays took about 9 us per call)
-            self._set_outputs = _entry_point(kernels.set_outputs, self._thread_data[0][0], outputs)
+            self._set_outputs = compiled_entry(kernels.set_outputs, self._thread_data[0][0], outputs)
         for data, _, _ in self._thread_data:
             self._set_outputs(data, outputs)
 

@@ -57,7 +57,7 @@ from quad_env.envs.core import (
 from quad_env.envs.noise import counter_uniform, inverse_normal_cdf
 from quad_env.lanes import borrowed, copy_lane, lane_range, shifted, zero_lanes
 from quad_env.model import SINGULAR_TOLERANCE, input_gain_lane
-from quad_env.parallel import claim_block
+from quad_env.parallel import block_done, claim_block, current_call, next_call
 from quad_env.params import PlantParams
 from quad_env.plant import LaneDisturbance, RK4Work, advance
 from quad_env.rotors import ROTOR_INPUT_NAMES
@@ -1058,13 +1058,15 @@ def _clock_tick(clock, phase):
 
 
 @jit
-def env_blocks(blocks, block, reset, active, action, clock, data):
+def env_blocks(blocks, block, reset, active, action, clock, data, helper):
     """Reset (``reset``) or step (``active``) the drones of the blocks of ``block`` drones that
     this thread claims from ``blocks`` (:func:`quad_env.parallel.claim_block`), in the
     environment ``data`` (:class:`EnvData`; module docstring). Run it on all blocks with
-    :func:`quad_env.parallel.run_blocks`, each thread with its own ``data``. ``clock`` is
-    ``None`` (the environments), or the table of time-stamp counts that :func:`clock_tick`
-    fills between the phases (scripts/env_cost.py).
+    :class:`quad_env.parallel.ServedBlocks` (or on one thread with a counter [0, n_blocks]),
+    each thread with its own ``data``; ``helper`` is 0 for the calling thread, t >= 1 for
+    helper thread t, which serves the next calls too (:func:`quad_env.parallel.next_call`).
+    ``clock`` is ``None`` (the environments), or the table of time-stamp counts that
+    :func:`clock_tick` fills between the phases (scripts/env_cost.py).
 
     ``data``'s scratch lanes and saved expert state are ``block`` drones wide, one set per
     thread: each block addresses them from its first drone on (:func:`quad_env.lanes.shifted`),
@@ -1089,14 +1091,29 @@ def env_blocks(blocks, block, reset, active, action, clock, data):
     n = reset.shape[0]  # (the lane arrays may be wider: DroneBatch.width)
     scratch, saved = data.scratch, data.expert_saved
     moved = False
+    call = current_call(blocks)
     ib = claim_block(blocks)
-    while ib >= 0:
+    while True:
+        if ib < 0:  # this call's blocks are all claimed
+            if moved:  # (moving a record updates the reference count of each of its arrays: once per call)
+                data.scratch = scratch
+                data.expert_saved = saved
+                moved = False
+            call = next_call(blocks, helper, call)  # (a helper: the next call's number; else -1)
+            if call < 0:
+                break
+            ib = claim_block(blocks)
+            continue
         lo = ib * block
         hi = min(n, lo + block)
-        if lo > 0:  # (block 0 uses them as they are; a thread claims it first if at all)
+        if lo > 0:  # (block 0 uses them as they are)
             data.scratch = shifted(scratch, lo)
             data.expert_saved = shifted(saved, lo)
             moved = True
+        elif moved:  # (a helper's claim that came after the next call had started)
+            data.scratch = scratch
+            data.expert_saved = saved
+            moved = False
         cfg, lanes, out, scr = data.config, data.lanes, data.outputs, data.scratch
         clock_tick(clock, -1)
         # 1. resets, commands and the disturbance of the period
@@ -1157,7 +1174,5 @@ def env_blocks(blocks, block, reset, active, action, clock, data):
         # 4. observation and flags
         _observe(data, reset, active, lo, hi)
         clock_tick(clock, 7)
+        block_done(blocks)
         ib = claim_block(blocks)
-    if moved:  # (moving a record updates the reference count of each of its arrays: a fixed cost per call)
-        data.scratch = scratch
-        data.expert_saved = saved

@@ -40,6 +40,7 @@ from quad_env.envs.base import action_space, check_action, observation_space
 from quad_env.envs.batch import DroneBatch
 from quad_env.envs.core import make_env_params
 from quad_env.envs.kernels import copy_finite
+from quad_env.parallel import compiled_entry
 
 _FLOATS = (np.dtype(np.float32), np.dtype(np.float64))
 
@@ -77,11 +78,11 @@ class _QuadVectorBase(VectorEnv):
         self._rngs: list = [None] * self.num_envs
         self._seeds: list = [None] * self.num_envs
         self._autoreset = np.zeros(self.num_envs, dtype=np.bool_)
-        self._action = np.zeros((self.num_envs, 6))
+        self._action = self.batch.actions  # (the batch's own: its parallel calls read it without a copy)
         self._started = False
         self._renderer = None
         self._path: list = []
-        self._masks: dict = {}
+        self._copy_finite: dict = {}
 
     # ----------------------------------------------------------------------------------
     @property
@@ -105,12 +106,6 @@ class _QuadVectorBase(VectorEnv):
             ep = b.draw(self._rngs[i])
             b.write_episode(int(i), ep)
 
-    def _mask_key(self, key: str) -> np.ndarray:
-        m = self._masks.get(key)
-        if m is None:
-            m = self._masks[key] = np.ones(self.num_envs, dtype=np.bool_)
-        return m.copy()
-
     def _infos(self, expert_u: np.ndarray | None, copy: bool = True) -> dict:
         """The info dict of the batch's outputs: copies of them, or (``copy=False``, outputs that
         :meth:`DroneBatch.renew_outputs` made for this step alone) the arrays themselves."""
@@ -126,8 +121,9 @@ class _QuadVectorBase(VectorEnv):
         if self.residual:
             info["expert_control"] = expert_u
             info["residual_acceleration"] = own(b.resacc)
-        for key in list(info):
-            info["_" + key] = self._mask_key(key)
+        masks = np.ones((len(info), self.num_envs), dtype=np.bool_)  # (one array for the "_" masks: rows of it)
+        for key, mask in zip(list(info), masks):
+            info["_" + key] = mask
         return info
 
     # ----------------------------------------------------------------------------------
@@ -163,8 +159,8 @@ class _QuadVectorBase(VectorEnv):
         info = self._infos(b.uexp.copy() if self.residual else None)
         info["reference"] = np.array([self.params.references[int(j)].name for j in b.ref_idx], dtype=object)
         info["plant_scales"] = b.plant_scales.copy()
-        info["_reference"] = self._mask_key("reference")
-        info["_plant_scales"] = self._mask_key("plant_scales")
+        info["_reference"] = np.ones(self.num_envs, dtype=np.bool_)
+        info["_plant_scales"] = np.ones(self.num_envs, dtype=np.bool_)
         if self.render_mode is not None and (mask is None or mask[0]):
             self._path = [b.x[0, :3].copy()]
         return b.obs.copy(), info
@@ -174,7 +170,10 @@ class _QuadVectorBase(VectorEnv):
         if type(actions) is np.ndarray and actions.shape == (self.num_envs, k):
             # the common case: one compiled pass that copies and tells whether every entry is finite
             if k == 6 and actions.dtype in _FLOATS and actions.flags.c_contiguous:
-                if copy_finite(actions, self._action):
+                copy = self._copy_finite.get(actions.dtype)
+                if copy is None:  # (its compiled entry point for this dtype, called without the dispatcher)
+                    copy = self._copy_finite[actions.dtype] = compiled_entry(copy_finite, actions[:0], self._action[:0])
+                if copy(actions, self._action):
                     return
             elif actions.dtype.kind == "f":  # (one copy, and one sum that is finite when every entry is)
                 target = self._action[:, :k]
@@ -189,13 +188,14 @@ class _QuadVectorBase(VectorEnv):
         self._check_actions(actions)
         b = self.batch
         mode = self.autoreset_mode
-        if mode == AutoresetMode.DISABLED and self._autoreset.any():
+        some_over = np.count_nonzero(self._autoreset) > 0  # (count_nonzero: a third of any()'s time)
+        if mode == AutoresetMode.DISABLED and some_over:
             raise RuntimeError("autoreset is disabled and some episodes are over: reset them with "
                                "reset(options={'reset_mask': mask})")
         # the call below resets or steps all N drones, so it writes every entry of fresh outputs,
         # which are handed out as they are (no copies; DroneBatch.renew_outputs)
         b.renew_outputs()
-        if mode == AutoresetMode.NEXT_STEP and self._autoreset.any():
+        if mode == AutoresetMode.NEXT_STEP and some_over:
             rows = np.flatnonzero(self._autoreset)
             self._draw(rows)
             reset_mask = self._autoreset.copy()

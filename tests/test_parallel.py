@@ -1,0 +1,161 @@
+"""quad_env.parallel.ServedBlocks: calls whose helper threads serve the next calls from inside
+the kernel (module docstring of quad_env.parallel, "Served blocks")."""
+
+import threading
+
+import numba
+import numpy as np
+import pytest
+
+from quad_env import parallel
+from quad_env.parallel import CALL, DONE, NEXT, SERVING, SPINS, ServedBlocks, block_done, claim_block, current_call
+from quad_env.parallel import next_call as next_call
+
+
+@numba.njit(nogil=True)
+def _served_kernel(blocks, ran, who, spin, mine, thread):
+    """Count each block's runs in ``ran`` (one row per call number) and who ran it, as a kernel of
+    ServedBlocks does: claim, run, block_done, and next_call when out of blocks."""
+    call = current_call(blocks)
+    ib = claim_block(blocks)
+    while True:
+        if ib < 0:
+            call = next_call(blocks, thread, call)
+            if call < 0:
+                return
+            ib = claim_block(blocks)
+            continue
+        x = 0.0
+        for i in range(spin):  # some work, so that the threads overlap
+            x += i * 1e-9
+        row = min(current_call(blocks), ran.shape[0] - 1)
+        ran[row, ib] += 1 if x >= 0 else 2
+        who[ib] = thread
+        block_done(blocks)
+        ib = claim_block(blocks)
+
+
+def _served(n_blocks, threads, calls, spin):
+    ran = np.zeros((calls + 2, n_blocks), dtype=np.int64)
+    who = np.full(n_blocks, -1, dtype=np.int64)
+    served = ServedBlocks(_served_kernel, n_blocks, threads, (ran, who, spin), [None] * threads)
+    return served, ran, who
+
+
+@pytest.mark.parametrize("threads", [1, 2, 3])
+def test_every_block_of_every_call_runs_exactly_once(threads):
+    served, ran, who = _served(64, threads, 200, 2000)
+    for _ in range(200):
+        served()
+        assert served.control[DONE] == 64  # (the call returns when all are done)
+    first = served.control[CALL] - 200 + 1
+    np.testing.assert_array_equal(ran[first:first + 200], 1)
+    assert ran.sum() == 200 * 64
+    assert set(who.tolist()) <= set(range(threads))
+
+
+def test_a_helper_serves_successive_calls_without_the_pool_and_returns_when_none_come():
+    """With polls enough, one wake-up through the pool serves every later call; with none
+    (control[SPINS] = 0) the helper returns to the pool, marked not serving, and the next call
+    wakes it again."""
+    if numba.get_num_threads() < 2:
+        pytest.skip("needs two threads")
+    served, ran, _ = _served(32, 2, 300, 2000)
+    served.control[SPINS] = 1 << 50  # (the helper never gives up waiting, whatever the machine's load)
+    submits = []
+    pool = parallel._serve_pool()
+    original = pool.submit
+
+    def counting(*args, **kwargs):
+        submits.append(1)
+        return original(*args, **kwargs)
+
+    pool.submit = counting
+    try:
+        for _ in range(100):
+            served()
+        assert len(submits) == 1 and not served._helpers[1].done()
+        served.control[SPINS] = 0
+        served._helpers[1].result(timeout=10)  # (it returns)
+        assert served.control[SERVING + 1] == 0
+        served.control[SPINS] = 1 << 50
+        served()
+        assert len(submits) == 2 and served.control[SERVING + 1] == 1
+    finally:
+        pool.submit = original
+        served.control[SPINS] = 0
+    assert ran.sum() == 101 * 32
+
+
+@numba.njit(nogil=True)
+def _failing_kernel(blocks, mine, thread):
+    """The helper fails on the first block it claims; the calling thread runs the others."""
+    call = current_call(blocks)
+    ib = claim_block(blocks)
+    while True:
+        if ib < 0:
+            call = next_call(blocks, thread, call)
+            if call < 0:
+                return
+            ib = claim_block(blocks)
+            continue
+        if thread == 1:
+            raise ValueError("helper failed")
+        x = 0.0
+        for i in range(20000):
+            x += i * 1e-9
+        if x >= 0:
+            block_done(blocks)
+        ib = claim_block(blocks)
+
+
+def test_a_helper_that_fails_is_an_error_of_the_call_not_a_hang():
+    if numba.get_num_threads() < 2:
+        pytest.skip("needs two threads")
+    served = ServedBlocks(_failing_kernel, 64, 2, (), [None, None])
+    result = []
+
+    def call():
+        try:
+            for _ in range(50):  # (one call where the helper claims a block before the caller takes all)
+                served()
+        except RuntimeError as error:
+            result.append(error)
+
+    caller = threading.Thread(target=call)
+    caller.start()
+    caller.join(timeout=60)
+    assert not caller.is_alive(), "the call hangs"
+    assert result and "helper thread" in str(result[0]) and isinstance(result[0].__cause__, ValueError)
+
+
+def test_the_calling_thread_never_waits_for_a_helper_that_is_not_there():
+    """A helper marked serving that is not (the state a forked child starts from, before the
+    fork handler clears it) takes no block: the caller runs them all."""
+    served, ran, who = _served(16, 2, 5, 10)
+    served.control[SERVING + 1] = 1  # (no helper was woken: none will come)
+    served()
+    assert ran.sum() == 16 and set(who.tolist()) == {0}
+    parallel._after_fork_in_child()
+    assert served.control[SERVING:].tolist() == [0, 0]
+
+
+def test_a_helper_claim_after_the_next_call_started_runs_that_call_s_block():
+    """The control array's protocol on one thread: a claim that comes after start_call (of the
+    next call) gets that call's first block, and next_call sees the new call number."""
+    control = np.zeros(SERVING + 2, dtype=np.int64)
+    control[1], control[2], control[SPINS] = 4, 2, 1
+    parallel.start_call(control, 1)
+    call = control[CALL]
+    out = np.full(8, -1, dtype=np.int64)
+    k = 0
+    ib = claim_block(control)
+    while ib >= 0:
+        out[k] = ib
+        k += 1
+        ib = claim_block(control)
+    assert sorted(out[:k].tolist()) == [0, 1, 2, 3] and control[NEXT] > 4
+    assert parallel.start_call(control, 2) == 0b10  # helper 1 was not serving: it is to be woken
+    assert control[SERVING + 1] == 1 and parallel.start_call(control, 2) == 0  # (now marked)
+    assert claim_block(control) == 0 and next_call(control, 1, call) == call + 2
+    assert next_call(control, 0, call) == -1  # the calling thread serves one call
