@@ -520,7 +520,7 @@ def test_a_vector_env_times_both_plans_then_keeps_the_faster(monkeypatch):
         calls = 2 * (batch_module.PLAN_TRIALS + 1)
         for _ in range(calls + 3):
             vec.step(np.zeros((40, 6)))
-        assert ran[:calls] == ["serial", "parallel"] * (calls // 2)  # in turn
+        assert ran[:calls] == ["serial"] * (calls // 2) + ["parallel"] * (calls // 2)  # a run of each
         assert ran[calls:] == ["parallel"] * 4 and batch.plan == "parallel"
         assert {len(t) for t in batch._trials.values()} == {batch_module.PLAN_TRIALS + 1}
         batch.plan = "serial"

@@ -50,7 +50,9 @@ PLANS = ("serial", "parallel")
 #: How the parallel plan hands its blocks to the other threads (:attr:`DroneBatch.handoff`).
 HANDOFFS = ("served", "pool")
 
-#: Calls of a vector env's batch that time each plan (after one untimed call of each), in turn;
+#: Calls of a vector env's batch that time each plan (after one untimed call of each), in one
+#: run of calls per plan (the parallel plan's first call wakes its helper threads, which serve
+#: the calls right after it: alternating the plans would time a wake-up in every parallel call);
 #: the plan whose median is the smaller runs from then on (:attr:`DroneBatch.plan`).
 PLAN_TRIALS = 5
 
@@ -233,8 +235,8 @@ class DroneBatch:
         plan = self._plan if threads > 1 else "serial"
         if plan is None and self.n_blocks >= PARALLEL_BLOCKS:
             self._plan = plan = "parallel"
-        if plan is None:  # (timing the plans in turn: plan)
-            plan = PLANS[sum(len(t) for t in self._trials.values()) % 2]
+        if plan is None:  # (timing the plans, one run of calls each: plan)
+            plan = PLANS[sum(len(t) for t in self._trials.values()) // (PLAN_TRIALS + 1)]
             start = time.perf_counter()
             self._run(plan, threads, reset, active, action)
             self._trials[plan].append(time.perf_counter() - start)
@@ -292,7 +294,7 @@ class DroneBatch:
         """How the calls run: ``"serial"`` (on the calling thread, in blocks of :attr:`block`
         drones) or ``"parallel"`` (on all threads, in blocks of :meth:`parallel_block`); None
         while a vector env's batch of fewer than :data:`PARALLEL_BLOCKS` blocks is still timing
-        the two (its first :data:`PLAN_CALLS` calls with several threads, in turn; then the
+        the two (its first :data:`PLAN_CALLS` calls with several threads, a run of each; then the
         faster, :func:`faster_plan`); a larger batch's is ``"parallel"`` from its first call with
         several threads. A single environment's is ``"serial"``. Set it to fix a plan (None:
         choose again).
