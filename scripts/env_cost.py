@@ -14,10 +14,11 @@ machine's noise hits all three alike, the drone-steps per second of
 
 each the median of ``--repeats`` runs; then the vector env at a few N by each plan of its batch
 (``DroneBatch.plan``: one thread, or all threads; the latter also through a thread pool,
-``DroneBatch.handoff``) and the plan the batch chose by itself (:func:`plans`); then the cost of each phase of the environment kernel
-(:func:`quad_env.envs.kernels.env_blocks`) within real steps of 4096 drones on one thread, by the
-processor's time-stamp counter read between the phases (:func:`phase_profile`), beside the
-closed loop's cost per drone-step at (1 thread, 4096 drones). It writes the JSON that
+``DroneBatch.handoff``) and the plan the batch chose by itself (:func:`plans`); then the cost
+of each phase of the environment kernel (:func:`quad_env.envs.kernels.env_blocks`) within real
+steps of 4096 drones on one thread, by the processor's time-stamp counter read between the
+phases (:func:`phase_profile`), beside the closed loop's cost per drone-step at (1 thread,
+4096 drones). It writes the JSON that
 docs/PERFORMANCE.md's "env-cost" block is rendered from (``python scripts/update_docs.py``). The closed loop runs a
 block of drones over the whole horizon, so the block's state stays in the cache; a step-wise
 environment has to bring every drone's state through the cache at every step, and its
