@@ -10,7 +10,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from quad_env.lanes import BorrowedArray, borrowed, copy_lane, copy_lanes, shifted, zero_lanes
-from quad_env.parallel import claim_block
+from quad_env.parallel import CALL, NEXT, SERVING, SPINS, claim_block, next_call, start_call
 
 
 class Record(NamedTuple):
@@ -179,6 +179,24 @@ def test_two_parts_alternate_between_the_halves_of_the_batch():
     assert out[:6].tolist() == [0, 16, 1, 17, 2, 18]
     assert _claim_order(np.array([0, 5, 2], dtype=np.int64), out) == 5
     assert out[:5].tolist() == [0, 3, 1, 4, 2]
+
+
+
+def test_a_served_claim_after_the_next_call_started_runs_that_call_s_block():
+    """The control array of quad_env.parallel.ServedBlocks (tests/test_parallel.py), on one
+    thread: a claim that comes after start_call (of the next call) gets that call's first
+    block, and next_call sees the new call number."""
+    control = np.zeros(SERVING + 2, dtype=np.int64)
+    control[1], control[2], control[SPINS] = 4, 2, 1
+    start_call(control, 1)
+    call = control[CALL]
+    out = np.full(8, -1, dtype=np.int64)
+    k = _claim_order(control, out)
+    assert sorted(out[:k].tolist()) == [0, 1, 2, 3] and control[NEXT] > 4
+    assert start_call(control, 2) == 0b10  # helper 1 was not serving: it is to be woken
+    assert control[SERVING + 1] == 1 and start_call(control, 2) == 0  # (now marked)
+    assert claim_block(control) == 0 and next_call(control, 1, call) == call + 2
+    assert next_call(control, 0, call) == -1  # the calling thread serves one call
 
 
 # --------------------------------------------------------------------------------------

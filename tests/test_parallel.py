@@ -8,14 +8,14 @@ import numpy as np
 import pytest
 
 from quad_env import parallel
-from quad_env.parallel import CALL, DONE, NEXT, SERVING, SPINS, ServedBlocks, block_done, claim_block, current_call
-from quad_env.parallel import next_call as next_call
+from quad_env.parallel import CALL, DONE, SERVING, SPINS, ServedBlocks, block_done, claim_block, current_call, next_call
 
 
 @numba.njit(nogil=True)
-def _served_kernel(blocks, ran, who, spin, mine, thread):
+def _served_kernel(blocks, ran, who, spin, fail, mine, thread):
     """Count each block's runs in ``ran`` (one row per call number) and who ran it, as a kernel of
-    ServedBlocks does: claim, run, block_done, and next_call when out of blocks."""
+    ServedBlocks does: claim, run, block_done, and next_call when out of blocks. With ``fail``,
+    helper 1 fails on the first block it claims."""
     call = current_call(blocks)
     ib = claim_block(blocks)
     while True:
@@ -25,6 +25,8 @@ def _served_kernel(blocks, ran, who, spin, mine, thread):
                 return
             ib = claim_block(blocks)
             continue
+        if fail and thread == 1:
+            raise ValueError("helper failed")
         x = 0.0
         for i in range(spin):  # some work, so that the threads overlap
             x += i * 1e-9
@@ -35,10 +37,10 @@ def _served_kernel(blocks, ran, who, spin, mine, thread):
         ib = claim_block(blocks)
 
 
-def _served(n_blocks, threads, calls, spin):
+def _served(n_blocks, threads, calls, spin, fail=False):
     ran = np.zeros((calls + 2, n_blocks), dtype=np.int64)
     who = np.full(n_blocks, -1, dtype=np.int64)
-    served = ServedBlocks(_served_kernel, n_blocks, threads, (ran, who, spin), [None] * threads)
+    served = ServedBlocks(_served_kernel, n_blocks, threads, (ran, who, spin, fail), [None] * threads)
     return served, ran, who
 
 
@@ -87,32 +89,10 @@ def test_a_helper_serves_successive_calls_without_the_pool_and_returns_when_none
     assert ran.sum() == 101 * 32
 
 
-@numba.njit(nogil=True)
-def _failing_kernel(blocks, mine, thread):
-    """The helper fails on the first block it claims; the calling thread runs the others."""
-    call = current_call(blocks)
-    ib = claim_block(blocks)
-    while True:
-        if ib < 0:
-            call = next_call(blocks, thread, call)
-            if call < 0:
-                return
-            ib = claim_block(blocks)
-            continue
-        if thread == 1:
-            raise ValueError("helper failed")
-        x = 0.0
-        for i in range(20000):
-            x += i * 1e-9
-        if x >= 0:
-            block_done(blocks)
-        ib = claim_block(blocks)
-
-
 def test_a_helper_that_fails_is_an_error_of_the_call_not_a_hang():
     if numba.get_num_threads() < 2:
         pytest.skip("needs two threads")
-    served = ServedBlocks(_failing_kernel, 64, 2, (), [None, None])
+    served = _served(64, 2, 50, 20000, fail=True)[0]
     result = []
 
     def call():
@@ -138,24 +118,3 @@ def test_the_calling_thread_never_waits_for_a_helper_that_is_not_there():
     assert ran.sum() == 16 and set(who.tolist()) == {0}
     parallel._after_fork_in_child()
     assert served.control[SERVING:].tolist() == [0, 0]
-
-
-def test_a_helper_claim_after_the_next_call_started_runs_that_call_s_block():
-    """The control array's protocol on one thread: a claim that comes after start_call (of the
-    next call) gets that call's first block, and next_call sees the new call number."""
-    control = np.zeros(SERVING + 2, dtype=np.int64)
-    control[1], control[2], control[SPINS] = 4, 2, 1
-    parallel.start_call(control, 1)
-    call = control[CALL]
-    out = np.full(8, -1, dtype=np.int64)
-    k = 0
-    ib = claim_block(control)
-    while ib >= 0:
-        out[k] = ib
-        k += 1
-        ib = claim_block(control)
-    assert sorted(out[:k].tolist()) == [0, 1, 2, 3] and control[NEXT] > 4
-    assert parallel.start_call(control, 2) == 0b10  # helper 1 was not serving: it is to be woken
-    assert control[SERVING + 1] == 1 and parallel.start_call(control, 2) == 0  # (now marked)
-    assert claim_block(control) == 0 and next_call(control, 1, call) == call + 2
-    assert next_call(control, 0, call) == -1  # the calling thread serves one call
