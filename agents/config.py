@@ -42,13 +42,16 @@ HELDOUT_SEED_BASE = 1_000_000
 #: ``n_timesteps``, ``policy``, ``n_envs``, ``frame_stack``, ``normalize`` and ``env_kwargs``
 #: follow rl-baselines3-zoo (``normalize``: false, true or a mapping of ``VecNormalize`` options
 #: such as ``{norm_obs: true, norm_reward: false}``; ``env_kwargs``: ``gym.make`` keyword
-#: arguments, under those given with ``--env-kwargs``); the ``residual_*`` and ``warmup*`` keys
-#: are this package's residual practice (see :mod:`agents.residual`).
+#: arguments, under those given with ``--env-kwargs``); ``train_env_kwargs``, this package's, is
+#: merged over ``env_kwargs`` for the training environments alone (under ``--train-env-kwargs``);
+#: the ``residual_*`` and ``warmup*`` keys are this package's residual practice (see
+#: :mod:`agents.residual`).
 NON_ALGORITHM_KEYS = (
     "n_timesteps",
     "policy",
     "n_envs",
     "env_kwargs",
+    "train_env_kwargs",
     "frame_stack",
     "normalize",
     "residual_zero_init",
@@ -75,6 +78,10 @@ class TrainConfig:
     algo : {"sac", "td3", "ppo"}
     env_id : Gymnasium id (the package's ``QuadTrackingResidual-v0`` by default; any Box env works).
     env_kwargs : keyword arguments of ``gym.make`` for training and evaluation environments.
+    train_env_kwargs : keyword arguments merged over ``env_kwargs`` for the training
+        environments alone (:meth:`training_env_kwargs`): training on a wider randomisation
+        than the task is judged on (domain randomisation). The evaluations during training,
+        the saved policy's environment and ``quadtrack evaluate`` use ``env_kwargs``.
     timesteps : total environment steps (all sub-environments together).
     seed : base seed (see the module docstring for the seed ranges).
     n_envs : number of training sub-environments.
@@ -94,6 +101,7 @@ class TrainConfig:
     algo: str = "sac"
     env_id: str = "QuadTrackingResidual-v0"
     env_kwargs: dict = field(default_factory=dict)
+    train_env_kwargs: dict = field(default_factory=dict)
     timesteps: int = 200_000
     seed: int = 0
     n_envs: int = 1
@@ -122,8 +130,13 @@ class TrainConfig:
                              f"(held out for evaluation); got up to {self.training_seed_end() - 1}")
         if self.eval_episodes > HELDOUT_SEED_BASE - EVAL_SEED_BASE:
             raise ValueError("too many evaluation episodes")
-        if not isinstance(self.env_kwargs, dict) or not isinstance(self.hyperparams, dict):
-            raise ValueError("env_kwargs and hyperparams must be mappings")
+        if not all(isinstance(m, dict) for m in (self.env_kwargs, self.train_env_kwargs, self.hyperparams)):
+            raise ValueError("env_kwargs, train_env_kwargs and hyperparams must be mappings")
+
+    def training_env_kwargs(self) -> dict:
+        """``gym.make`` keyword arguments of the training environments: ``env_kwargs``, then
+        ``train_env_kwargs`` over them (nested mappings such as ``reward_weights`` key by key)."""
+        return merge_env_kwargs({"env_kwargs": self.env_kwargs}, self.train_env_kwargs)
 
     def training_seed_end(self) -> int:
         """One past the largest training seed this run will have used after its current start."""
@@ -231,17 +244,18 @@ def resolve_hyperparams(algo: str, env_id: str, overrides: dict | None = None) -
     return params
 
 
-def merge_env_kwargs(hyperparams: dict, overrides: dict | None = None) -> dict:
-    """``gym.make`` keyword arguments of a run: the YAML entry's ``env_kwargs``, then ``overrides``
-    (``--env-kwargs``); nested mappings (``reward_weights``) are merged key by key."""
-    merged = copy.deepcopy(hyperparams.get("env_kwargs") or {})
+def merge_env_kwargs(hyperparams: dict, overrides: dict | None = None, key: str = "env_kwargs") -> dict:
+    """``gym.make`` keyword arguments of a run: the YAML entry's ``env_kwargs`` (or the mapping
+    under ``key``: ``train_env_kwargs``), then ``overrides`` (``--env-kwargs``,
+    ``--train-env-kwargs``); nested mappings (``reward_weights``) are merged key by key."""
+    merged = copy.deepcopy(hyperparams.get(key) or {})
     if not isinstance(merged, dict):
-        raise ValueError(f"env_kwargs must be a mapping, got {merged!r}")
-    for key, value in (overrides or {}).items():
-        if isinstance(value, dict) and isinstance(merged.get(key), dict):
-            merged[key] = {**merged[key], **value}
+        raise ValueError(f"{key} must be a mapping, got {merged!r}")
+    for name, value in (overrides or {}).items():
+        if isinstance(value, dict) and isinstance(merged.get(name), dict):
+            merged[name] = {**merged[name], **value}
         else:
-            merged[key] = value
+            merged[name] = value
     return merged
 
 

@@ -286,6 +286,7 @@ class SweepSpec:
     algo: str = "sac"
     env_id: str = "QuadTrackingResidual-v0"
     env_kwargs: dict = field(default_factory=dict)   # --env-kwargs (over the YAML's env_kwargs)
+    train_env_kwargs: dict = field(default_factory=dict)  # --train-env-kwargs (training environments alone)
     seeds: list = field(default_factory=lambda: [0])
     hyperparams: dict = field(default_factory=dict)  # --hyperparams (dotted keys allowed)
     grid: dict = field(default_factory=dict)         # --grid: {name: [values]}
@@ -320,7 +321,9 @@ class SweepSpec:
         timesteps = self.timesteps if self.timesteps is not None else int(float(hyper.get("n_timesteps", 100_000)))
         n_envs = self.n_envs if self.n_envs is not None else int(hyper.get("n_envs", 1))
         env_kwargs = merge_env_kwargs(hyper, self.env_kwargs)
-        return TrainConfig(algo=self.algo, env_id=self.env_id, env_kwargs=env_kwargs, timesteps=timesteps,
+        train_env_kwargs = merge_env_kwargs(hyper, self.train_env_kwargs, key="train_env_kwargs")
+        return TrainConfig(algo=self.algo, env_id=self.env_id, env_kwargs=env_kwargs,
+                           train_env_kwargs=train_env_kwargs, timesteps=timesteps,
                            seed=int(seed), n_envs=n_envs, out=str(out), hyperparams=hyper,
                            eval_freq=self.eval_freq, eval_episodes=self.train_eval_episodes,
                            checkpoint_freq=self.checkpoint_freq, device="cpu", torch_threads=self.torch_threads,
@@ -334,6 +337,8 @@ class SweepSpec:
                  "--seeds", *map(str, self.seeds)]
         if self.env_kwargs:
             parts += ["--env-kwargs", *(f"{k}={_yaml_inline(v)}" for k, v in self.env_kwargs.items())]
+        if self.train_env_kwargs:
+            parts += ["--train-env-kwargs", *(f"{k}={_yaml_inline(v)}" for k, v in self.train_env_kwargs.items())]
         if self.hyperparams:
             parts += ["--hyperparams", *(f"{k}={_yaml_inline(v)}" for k, v in self.hyperparams.items())]
         if self.grid:
@@ -437,6 +442,8 @@ def validate_spec(spec: SweepSpec) -> None:
             tc.validate()
         check_algorithm_keys(spec.algo, tc.hyperparams)
         check_env_kwargs(tc.env_id, tc.env_kwargs)  # (as quadtrack train does, before any trial starts)
+        if tc.train_env_kwargs:
+            check_env_kwargs(tc.env_id, tc.training_env_kwargs())
 
 
 def _space_corners(space: dict) -> list[dict]:

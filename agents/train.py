@@ -168,6 +168,8 @@ def _write_training_blocks(out: Path, config: TrainConfig, steps: int, wall_s: f
 
     seeds = f"seeds {EVAL_SEED_BASE}-{EVAL_SEED_BASE + config.eval_episodes - 1}"
     block = {"command": command, "total_steps": steps, "wall_clock_s": round(wall_s, 1)}
+    if config.train_env_kwargs:  # (the policy's env_kwargs are the evaluation's; these trained it too)
+        block["train_env_kwargs"] = config.train_env_kwargs
     selected = {"best_model.zip": f"best_model.zip: the fewest diverged episodes, then the best mean return, "
                                   f"of the evaluations on {seeds}",
                 "final_model.zip": f"final_model.zip: the model after {steps} steps"}
@@ -258,6 +260,8 @@ def check_run(config: TrainConfig, resume: bool = False) -> tuple[TrainConfig, d
         raise ValueError(f"{out} holds a run that never reached a checkpoint; remove it or pick another --out")
     config.validate()
     check_env_kwargs(config.env_id, config.env_kwargs)
+    if config.train_env_kwargs:
+        check_env_kwargs(config.env_id, config.training_env_kwargs())
     return config, checkpoint
 
 
@@ -285,10 +289,11 @@ def train(config: TrainConfig, resume: bool = False, command: str | None = None)
     #    fastest for these small networks anyway.
     torch.set_num_threads(config.torch_threads)
 
-    # 3. Environments: training sub-environment i seeded training_seed() + i; evaluation
-    #    environments apart, seeded EVAL_SEED_BASE + k at every evaluation.
+    # 3. Environments: training sub-environment i seeded training_seed() + i, made with
+    #    training_env_kwargs() (env_kwargs, then train_env_kwargs over them); evaluation
+    #    environments apart, made with env_kwargs, seeded EVAL_SEED_BASE + k at every evaluation.
     normalize = normalize_options(config.hyperparams.get("normalize"), float(config.hyperparams.get("gamma", 0.99)))
-    env = make_training_vec_env(config.env_id, config.n_envs, config.training_seed(), config.env_kwargs,
+    env = make_training_vec_env(config.env_id, config.n_envs, config.training_seed(), config.training_env_kwargs(),
                                 frame_stack=int(config.hyperparams.get("frame_stack", 1) or 1), normalize=normalize)
     if checkpoint is not None and checkpoint.get("vec_normalize"):
         env = _restore_vec_normalize(env, out / "checkpoints" / checkpoint["vec_normalize"])

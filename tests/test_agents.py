@@ -109,6 +109,49 @@ def test_the_train_command_records_its_command_line(tmp_path):
     assert json.loads((out / "final_model.json").read_text())["training"]["command"] == "quadtrack " + " ".join(argv)
 
 
+def test_training_env_kwargs_reach_the_training_environments_alone(tmp_path, monkeypatch):
+    """``train_env_kwargs`` (domain randomisation for training): merged over ``env_kwargs`` for
+    the training environments; the evaluation environments, the saved policy's environment and
+    the config's ``env_kwargs`` stay the task's; the training block says what trained it."""
+    import agents.environments as environments
+
+    made = {"training": [], "evaluation": []}
+    make_training, make_vector = environments.make_training_vec_env, environments.make_vector_env
+
+    def training(env_id, n_envs, seed, env_kwargs=None, **kw):
+        made["training"].append(dict(env_kwargs))
+        return make_training(env_id, n_envs, seed, env_kwargs, **kw)
+
+    def evaluation(env_id, n, env_kwargs=None):
+        made["evaluation"].append(dict(env_kwargs))
+        return make_vector(env_id, n, env_kwargs)
+
+    monkeypatch.setattr(environments, "make_training_vec_env", training)
+    monkeypatch.setattr(environments, "make_vector_env", evaluation)
+    wider = {"mass_scale": [0.7, 1.3], "reward_weights": {"position": 1.0}}
+    config = _config(tmp_path, "sac", timesteps=200, train_env_kwargs=wider)
+    train(config)
+    task = config.env_kwargs
+    assert made["training"] == [{**task, "mass_scale": [0.7, 1.3],
+                                 "reward_weights": {**task["reward_weights"], "position": 1.0}}]
+    assert made["evaluation"] == [task] and "mass_scale" not in task
+    out = tmp_path / "sac"
+    assert TrainConfig.load(out / "config.yml").train_env_kwargs == wider
+    for name in ("best_model.json", "final_model.json"):
+        side = json.loads((out / name).read_text())
+        assert side["env_kwargs"] == task and side["training"]["train_env_kwargs"] == wider
+    with pytest.raises(ValueError, match="mapping"):
+        TrainConfig(train_env_kwargs=[1]).validate()
+
+
+def test_the_train_command_refuses_bad_training_env_kwargs(tmp_path, capsys):
+    out = tmp_path / "bad"
+    assert main(["train", "--env", ENV_ID, "--timesteps", "100", "--out", str(out),
+                 "--train-env-kwargs", "mass_scal=[0.7,1.3]"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "mass_scal" in err and "Traceback" not in err and not out.exists()
+
+
 @pytest.mark.parametrize("algo", ["td3", "ppo"])
 def test_smoke_training_td3_ppo(tmp_path, algo):
     config = _config(tmp_path, algo, timesteps=256)

@@ -148,6 +148,7 @@ BAD = {
     "unknown environment": ["--env", "NoSuchEnv-v0"],
     "bad environment keyword value": ["--env-kwargs", "initial_spread=(0.3, 0.1, 0.3, 0.1)"],  # (YAML: a string)
     "unknown environment keyword": ["--env-kwargs", "initial_sprad=0.2"],
+    "unknown training environment keyword": ["--train-env-kwargs", "initial_sprad=0.2"],
     "resume without a sweep": ["--resume"],
     "zero cpus per trial": ["--cpus-per-trial", "0"],
     "more cpus per trial than the machine": ["--cpus-per-trial", "3"],
@@ -165,6 +166,21 @@ def test_bad_input_one_line_exit_2_nothing_started(case, capsys, tmp_path, nothi
     assert rc == 2, err
     assert err.count("\n") == 1 and err.startswith("quadtrack sweep: error:") and "Traceback" not in err
     assert not out.exists()
+
+
+def test_training_env_kwargs_go_to_every_trial_and_the_command_line():
+    spec = SweepSpec(seeds=[0, 100], env_kwargs={"duration": 1.0}, train_env_kwargs={"mass_scale": [0.7, 1.3]},
+                     grid={"gamma": [0.9, 0.95]})
+    for config in spec.grid_configurations():
+        for seed in spec.seeds:
+            tc = spec.train_config(config, seed, "unused")
+            assert tc.train_env_kwargs == {"mass_scale": [0.7, 1.3]} and "mass_scale" not in tc.env_kwargs
+            assert tc.training_env_kwargs() == {**tc.env_kwargs, "mass_scale": [0.7, 1.3]}
+    assert "--train-env-kwargs mass_scale=[0.7, 1.3]" in spec.command_line().replace("'", "")
+    assert SweepSpec.from_dict(spec.to_dict()) == spec
+    old = spec.to_dict()
+    del old["train_env_kwargs"]  # (a sweep.json written before the option)
+    assert SweepSpec.from_dict(old).train_env_kwargs == {}
 
 
 def test_resume_refuses_a_new_definition(capsys, tmp_path, nothing_starts):

@@ -23,8 +23,8 @@ from __future__ import annotations
 import sys
 
 #: options that define a sweep: given only for a new one (--resume reads DIR/sweep.json)
-DEFINITION = ("algo", "env", "env_kwargs", "seeds", "hyperparams", "grid", "search", "trials", "space",
-              "search_seed", "metric", "timesteps", "n_envs", "eval_freq", "checkpoint_freq",
+DEFINITION = ("algo", "env", "env_kwargs", "train_env_kwargs", "seeds", "hyperparams", "grid", "search", "trials",
+              "space", "search_seed", "metric", "timesteps", "n_envs", "eval_freq", "checkpoint_freq",
               "train_eval_episodes", "eval_episodes", "eval_seed", "model", "threads")
 
 
@@ -34,6 +34,8 @@ def add_parser(subparsers):
     p.add_argument("--algo", default=None, help="sac (default), td3 or ppo")
     p.add_argument("--env", default=None, help="Gymnasium id (default QuadTrackingResidual-v0)")
     p.add_argument("--env-kwargs", nargs="*", default=None, metavar="K=V", help="gym.make keyword arguments")
+    p.add_argument("--train-env-kwargs", nargs="*", default=None, metavar="K=V",
+                   help="gym.make keyword arguments of the training environments alone, over --env-kwargs")
     p.add_argument("--seeds", nargs="+", type=int, default=None, metavar="S",
                    help="training seeds, each a base seed as in quadtrack train (default 0)")
     p.add_argument("--hyperparams", nargs="*", default=None, metavar="K=V",
@@ -93,6 +95,7 @@ def spec_from_args(args):
     return SweepSpec(
         algo=args.algo or defaults.algo, env_id=args.env or defaults.env_id,
         env_kwargs=parse_key_values(args.env_kwargs, "--env-kwargs"),
+        train_env_kwargs=parse_key_values(args.train_env_kwargs, "--train-env-kwargs"),
         seeds=list(args.seeds) if args.seeds is not None else defaults.seeds,
         hyperparams=parse_key_values(args.hyperparams, "--hyperparams"), grid=parse_grid(args.grid),
         search=args.search or "grid", trials=args.trials, space=space,

@@ -7,7 +7,9 @@ Example (the shipped residual policy)::
 
 Hyperparameters come from ``agents/hyperparams/<algo>.yml`` (entry of the environment id,
 including its ``env_kwargs``); ``--hyperparams k=v`` overrides them and ``--env-kwargs k=v``
-overrides single ``gym.make`` keyword arguments; values are read as YAML (``3``, ``0.5``,
+overrides single ``gym.make`` keyword arguments; ``--train-env-kwargs k=v`` sets them for the training
+environments alone, over ``--env-kwargs`` (a wider randomisation to train on than the task is judged
+on: ``motor_tau=[0.01,0.12]``); evaluation uses ``--env-kwargs``. Values are read as YAML (``3``, ``0.5``,
 ``[64, 64]``, ``{net_arch: [32, 32]}``), never evaluated. ``--resume`` continues the run in
 ``--out`` from its last checkpoint (``--timesteps`` may be raised).
 """
@@ -21,6 +23,8 @@ def add_parser(subparsers):
     p.add_argument("--algo", choices=("sac", "td3", "ppo"), default="sac", help="algorithm (default sac)")
     p.add_argument("--env", default="QuadTrackingResidual-v0", help="Gymnasium id (default QuadTrackingResidual-v0)")
     p.add_argument("--env-kwargs", nargs="*", default=[], metavar="K=V", help="gym.make keyword arguments")
+    p.add_argument("--train-env-kwargs", nargs="*", default=[], metavar="K=V",
+                   help="gym.make keyword arguments of the training environments alone, over --env-kwargs")
     p.add_argument("--timesteps", type=int, default=None,
                    help="total environment steps (default: the YAML's n_timesteps)")
     p.add_argument("--seed", type=int, default=0, help="base seed (training seeds seed + i, below 100000)")
@@ -63,7 +67,10 @@ def run(args) -> int:
             timesteps = args.timesteps if args.timesteps is not None else int(float(hyper.get("n_timesteps", 100_000)))
             n_envs = args.n_envs if args.n_envs is not None else int(hyper.get("n_envs", 1))
             env_kwargs = merge_env_kwargs(hyper, parse_key_values(args.env_kwargs, "--env-kwargs"))
+            train_env_kwargs = merge_env_kwargs(hyper, parse_key_values(args.train_env_kwargs, "--train-env-kwargs"),
+                                                key="train_env_kwargs")
             config = TrainConfig(algo=args.algo, env_id=args.env, env_kwargs=env_kwargs,
+                                 train_env_kwargs=train_env_kwargs,
                                  timesteps=timesteps, seed=args.seed, n_envs=n_envs, out=out, hyperparams=hyper,
                                  eval_freq=args.eval_freq, eval_episodes=args.eval_episodes,
                                  checkpoint_freq=args.checkpoint_freq, device=args.device,
