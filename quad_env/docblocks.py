@@ -62,6 +62,7 @@ BLOCKS: tuple[Block, ...] = (
     Block("rotor-benchmark-divergence", "docs/RESIDUAL_RL.md", "agents.rotor_divergence:markdown"),
     Block("rotor-benchmark-geometric", "docs/RESIDUAL_RL.md", "agents.rotor_geometric:markdown"),
     Block("rotor-benchmark-shield", "docs/RESIDUAL_RL.md", "agents.rotor_shield:markdown"),
+    Block("rotor-benchmark-training-range", "docs/RESIDUAL_RL.md", "agents.rotor_training_range:markdown"),
     Block("performance", "README.md", "quad_env.benchmark:readme_table"),
     Block("bench-console", "README.md", "quad_env.commands.bench:readme_console"),
     Block("performance", "docs/ENVIRONMENTS.md", "quad_env.benchmark:readme_table"),
