@@ -57,7 +57,6 @@ def study(models: list, env_id: str, env_kwargs: dict, *, episodes: int = DEFAUL
         episode_metrics,
         evaluate_policy_on,
         held_out_seeds,
-        model_policy,
         zero_policy,
     )
 
@@ -65,14 +64,7 @@ def study(models: list, env_id: str, env_kwargs: dict, *, episodes: int = DEFAUL
     expert_eps, dt = evaluate_policy_on(env_id, env_kwargs, seeds, lambda env: zero_policy(env.action_space))
     expert_lost = np.array([e.diverged for e in expert_eps])
     expert_rows = [episode_metrics(e, dt) for e in expert_eps]
-    lost, rows, groups = [], [], []
-    for train_seed, model, spec in models:
-        eps, _ = evaluate_policy_on(env_id, env_kwargs, seeds, lambda env, m=model, s=spec: model_policy(
-            m, env.single_observation_space, s.normalizer()))
-        lost.append([e.diverged for e in eps])
-        rows += [episode_metrics(e, dt) for e in eps]
-        groups += [train_seed] * len(eps)
-    lost = np.array(lost, dtype=bool)  # (seeds, episodes)
+    lost, rows, groups = fly_residuals(models, env_id, env_kwargs, seeds)
     result = {"episodes": len(seeds), "seeds_from": seeds[0], "env_id": env_id,
               "training_seeds": [s for s, _, _ in models]}
     result.update(compare(expert_lost, lost, [s for s, _, _ in models], seeds))
@@ -80,6 +72,22 @@ def study(models: list, env_id: str, env_kwargs: dict, *, episodes: int = DEFAUL
     result["relative_change"] = paired_changes(rows, expert_rows, groups, len(models),
                                                [k for k in PAIRED_KEYS if k != "max_error"])
     return result
+
+
+def fly_residuals(models: list, env_id: str, env_kwargs: dict, seeds) -> tuple[np.ndarray, list, list]:
+    """Every policy of ``models`` (``[(training seed, model, spec)]``) on the episodes ``seeds``:
+    (lost, a (policies, episodes) bool array; the episodes' metrics, one policy after the other
+    (:func:`agents.evaluate.episode_metrics`, None where lost); each row's training seed)."""
+    from agents.evaluate import episode_metrics, evaluate_policy_on, model_policy
+
+    lost, rows, groups = [], [], []
+    for train_seed, model, spec in models:
+        eps, dt = evaluate_policy_on(env_id, env_kwargs, seeds, lambda env, m=model, s=spec: model_policy(
+            m, env.single_observation_space, s.normalizer()))
+        lost.append([e.diverged for e in eps])
+        rows += [episode_metrics(e, dt) for e in eps]
+        groups += [train_seed] * len(eps)
+    return np.array(lost, dtype=bool).reshape(len(models), len(seeds)), rows, groups
 
 
 def episode_draws(env_id: str, env_kwargs: dict, seeds) -> tuple[np.ndarray, np.ndarray]:

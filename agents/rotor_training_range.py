@@ -34,8 +34,6 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-import numpy as np
-
 from agents.stats import format_change
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -52,8 +50,8 @@ def study(shipped: list, wider: list, env_id: str, env_kwargs: dict, *, episodes
     """The study's JSON (module docstring). ``shipped`` and ``wider``: ``[(training seed, model,
     spec)]`` (:func:`agents.evaluate.load_pretrained_rotor`, :func:`agents.policy.load_policy`);
     every policy flies the same episodes of each set."""
-    from agents.evaluate import episode_metrics, evaluate_policy_on, held_out_seeds, model_policy, zero_policy
-    from agents.rotor_divergence import paired_changes
+    from agents.evaluate import episode_metrics, evaluate_policy_on, held_out_seeds, zero_policy
+    from agents.rotor_divergence import fly_residuals, paired_changes
     from agents.stats import bootstrap_ci, wilson_interval
 
     out = {"env_id": env_id, "sets": []}
@@ -66,14 +64,7 @@ def study(shipped: list, wider: list, env_id: str, env_kwargs: dict, *, episodes
                  "expert": {"lost": int(sum(e.diverged for e in expert))}}
         lost = {}
         for label, models in (("shipped", shipped), ("wider", wider)):
-            runs, rows, groups = [], [], []
-            for train_seed, model, spec in models:
-                eps, _ = evaluate_policy_on(env_id, kwargs, seeds, lambda env, m=model, s=spec: model_policy(
-                    m, env.single_observation_space, s.normalizer()))
-                runs.append([e.diverged for e in eps])
-                rows += [episode_metrics(e, dt) for e in eps]
-                groups += [train_seed] * len(eps)
-            lost[label] = np.array(runs, dtype=bool)
+            lost[label], rows, groups = fly_residuals(models, env_id, kwargs, seeds)
             k, runs = int(lost[label].sum()), int(lost[label].size)
             entry[label] = {"lost": k, "runs": runs, "wilson95": wilson_interval(k, runs),
                             "per_seed": [{"seed": m[0], "lost": int(r.sum())} for m, r in zip(models, lost[label])],
