@@ -3,8 +3,8 @@ episodes? A pilot study of ``quadtrack train --train-env-kwargs`` (issue 12).
 
 The benchmark's lost episodes are the slow motors (docs/RESIDUAL_RL.md, the lost-episodes
 section): tau_m near the top of the range [0.01, 0.08] s that its episodes draw, where the
-expert's one motor model is most wrong; the residual, trained on the benchmark's own draw, sees a
-lost episode a few times in a whole training run, too rarely to learn to avoid one. A policy
+expert's one motor model is most wrong; the residual, trained on the benchmark's own draw, meets a
+lost episode rarely (a fraction of a percent of its episodes), too rarely to learn to avoid one. A policy
 trained on tau_m up to beyond the range (``--train-env-kwargs motor_tau=[0.01,0.12]``) meets such
 episodes far more often. :func:`study` flies the expert, the shipped residuals and residuals
 trained that way (the same configuration and training seeds otherwise) on three sets of episodes
