@@ -483,13 +483,10 @@ def test_the_serial_and_the_parallel_plan_give_the_same_numbers(env_id, kwargs):
 
 
 def _wait_for_helpers(served, timeout=10.0):
-    """Until every helper of ``served`` (quad_env.parallel.ServedBlocks) has returned to the pool."""
-    import time
-
-    deadline = time.time() + timeout
-    while not all(f.done() for f in served._helpers.values()) and time.time() < deadline:
-        time.sleep(0.001)
-    assert all(f.done() for f in served._helpers.values())
+    """Until every helper of ``served`` (quad_env.parallel.ServedBlocks) has returned to the pool
+    (an error if one has not within ``timeout`` seconds, or failed)."""
+    for future in served._helpers.values():
+        future.result(timeout=timeout)
 
 
 def test_an_invalid_handoff_is_an_error():

@@ -181,7 +181,6 @@ def test_two_parts_alternate_between_the_halves_of_the_batch():
     assert out[:5].tolist() == [0, 3, 1, 4, 2]
 
 
-
 def test_a_served_claim_after_the_next_call_started_runs_that_call_s_block():
     """The control array of quad_env.parallel.ServedBlocks (tests/test_parallel.py), on one
     thread: a claim that comes after start_call (of the next call) gets that call's first
