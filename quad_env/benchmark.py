@@ -282,7 +282,67 @@ def env_cost_table() -> str:
         text += "\n" + env_plan_table(r["plans"], r["repeats"]) + "\n"
     if "phases" in r:
         text += "\n" + env_phase_table(r["phases"], r["rows"]) + "\n"
+    if "kernel_by_n" in r:
+        text += "\n" + env_kernel_by_n_table(r["kernel_by_n"], r["repeats"]) + "\n"
     return text
+
+
+#: The change of the environment kernel's cost per drone-step, from a batch whose records fit in
+#: L2 to the judged 4096 drones, within which :func:`env_kernel_by_n_table` calls the cost flat.
+CACHE_FLAT = 0.10
+
+#: The batch size that ``quadtrack bench`` judges the vector env at.
+JUDGED_N = 4096
+
+
+def _bytes(value: float) -> str:
+    return f"{value / (1 << 20):.1f} MB" if value >= 1 << 20 else f"{value / (1 << 10):.0f} KB"
+
+
+def env_kernel_by_n_table(by_n: dict, repeats: int) -> str:
+    """The environment kernel alone on one thread by N, with the bytes of the drones' records
+    against the caches and one sentence on whether its cost grows once they leave L2
+    (``kernel_by_n`` of :data:`ENV_COST_DATA`; :data:`CACHE_FLAT`)."""
+    rows, l2, l3 = by_n["rows"], by_n.get("l2_bytes"), by_n.get("l3_bytes")
+    caches = ", ".join(f"{name} {_bytes(size)}{where}" for name, size, where in
+                       (("L2", l2, " per core"), ("L3", l3, " (CPU 0's)")) if size)
+    lines = [f"The environment kernel alone (`DroneBatch.step`) on one thread by N: zero residual, from step "
+             f"{by_n['start_step']} of an episode, the N in turn in each of {repeats} rounds (the median); the "
+             "drones' records are what a step-wise environment brings through the caches at every step "
+             "(state, measurement, the expert's state, the plant, outputs, actions)"
+             + (f"; this machine's caches: {caches}:" if caches else ":"),
+             "", "| N | the drones' records | ns per drone-step |", "| --- | --- | --- |"]
+    for row in rows:
+        total = row["n"] * row["record_bytes_per_drone"]
+        lines.append(f"| {row['n']} | {_bytes(total)} ({row['record_bytes_per_drone']:,.0f} B per drone) "
+                     f"| {row['ns_per_drone_step']:.0f} |")
+    sentence = env_kernel_cache_verdict(rows, l2)
+    return "\n".join(lines) + ("\n\n" + sentence if sentence else "")
+
+
+def env_kernel_cache_verdict(rows: list, l2: int | None) -> str:
+    """One sentence on :func:`env_kernel_by_n_table`'s rows: the cost per drone-step at
+    :data:`JUDGED_N` against the largest N whose records fit in ``l2`` bytes, the median of the
+    rounds' paired ratios where the rows have their rounds ("" where no row fits, or no row is at
+    JUDGED_N)."""
+    judged = next((row for row in rows if row["n"] == JUDGED_N), None)
+    fits = [row for row in rows if l2 and row["n"] * row["record_bytes_per_drone"] <= l2]
+    if judged is None or not fits:
+        return ""
+    small = max(fits, key=lambda row: row["n"])
+    if "rounds" in judged and "rounds" in small:  # the median of the rounds' paired ratios
+        change = paired_ratio(judged["rounds"], small["rounds"]) - 1.0
+    else:
+        change = judged["ns_per_drone_step"] / small["ns_per_drone_step"] - 1.0
+    head = (f"From N = {small['n']}, whose records ({_bytes(small['n'] * small['record_bytes_per_drone'])}) fit in "
+            f"one core's L2, to the judged N = {JUDGED_N} "
+            f"({_bytes(judged['n'] * judged['record_bytes_per_drone'])}) the kernel's cost per drone-step ")
+    if abs(change) <= CACHE_FLAT:
+        return (head + f"changes by {change:+.0%} (within ±{CACHE_FLAT:.0%}): at the judged size most of what the "
+                "kernel costs is its own work, not bringing the drones' records through the caches.")
+    if change > 0:
+        return head + f"rises by {change:+.0%}: that much of it is bringing the drones' records through the caches."
+    return head + f"falls by {change:.0%}: the small batch's fixed costs per call, not the caches, weigh more there."
 
 
 def env_plan_table(plans: list, repeats: int) -> str:

@@ -18,7 +18,9 @@ each the median of ``--repeats`` runs; then the vector env at a few N by each pl
 of each phase of the environment kernel (:func:`quad_env.envs.kernels.env_blocks`) within real
 steps of 4096 drones on one thread, by the processor's time-stamp counter read between the
 phases (:func:`phase_profile`), beside the closed loop's cost per drone-step at (1 thread,
-4096 drones). It writes the JSON that
+4096 drones); then the environment kernel alone on one thread at N from 256 (its drones' records
+within one core's L2 cache) to 16384, beside the bytes of those records (:func:`kernel_by_n`).
+It writes the JSON that
 docs/PERFORMANCE.md's "env-cost" block is rendered from (``python scripts/update_docs.py``). The closed loop runs a
 block of drones over the whole horizon, so the block's state stays in the cache; a step-wise
 environment has to bring every drone's state through the cache at every step, and its
@@ -45,6 +47,10 @@ CONFIGS = ((1, 128), (1, 4096), (2, 4096))  # (threads, drones)
 CLOSED_STEPS = 300
 ENV_STEPS = 50
 PLAN_SIZES = (64, 256, 1024, 4096)  # drones of plans()
+BY_N_SIZES = (256, 1024, 4096, 16384)  # drones of kernel_by_n()
+BY_N_START = 30       # steps from a reset before kernel_by_n() times (past the first steps' transient)
+BY_N_DRONE_STEPS = 1_600_000  # drone-steps per timed run of kernel_by_n(), in episodes of at most BY_N_MAX_STEPS
+BY_N_MAX_STEPS = 800
 
 
 def measure(threads: int, n: int, repeats: int) -> dict:
@@ -129,6 +135,88 @@ def plans(n: int, repeats: int) -> dict:
             "pool_ratio": pool_ratio}
 
 
+def record_bytes(record) -> int:
+    """Bytes of the arrays of a record (a NamedTuple of arrays and records, nested)."""
+    if isinstance(record, np.ndarray):
+        return int(record.nbytes)
+    if isinstance(record, tuple):
+        return sum(record_bytes(item) for item in record)
+    return 0
+
+
+def cache_bytes(level: int) -> int | None:
+    """The size of this machine's level-``level`` data or unified cache of CPU 0 in bytes
+    (from /sys/devices/system/cpu; None where it does not say)."""
+    base = Path("/sys/devices/system/cpu/cpu0/cache")
+    for index in sorted(base.glob("index*")):
+        try:
+            if int((index / "level").read_text()) != level or (index / "type").read_text().strip() == "Instruction":
+                continue
+            size = (index / "size").read_text().strip()
+        except (OSError, ValueError):
+            continue
+        units = {"K": 1 << 10, "M": 1 << 20, "G": 1 << 30}
+        return int(size[:-1]) * units[size[-1]] if size[-1] in units else int(size)
+    return None
+
+
+def kernel_by_n(repeats: int) -> dict:
+    """The environment kernel alone (``DroneBatch.step``) on one thread at each N of
+    :data:`BY_N_SIZES`: ns per drone-step from step :data:`BY_N_START` of an episode on, runs of
+    about :data:`BY_N_DRONE_STEPS` drone-steps (a small batch's over several episodes, only their
+    steps timed), the N in turn (forth, then back) in each of ``repeats`` rounds (the median),
+    with the bytes of the drones' records per drone (state, measurement, the expert's state, the
+    plant's parameters, outputs and actions: what a step-wise environment brings through the
+    caches at every step; the thread's scratch, one block wide, is not counted) and the sizes of
+    this machine's L2 and L3 caches. If the caches were what the kernel pays for,
+    its cost per drone-step would grow once the records no longer fit in L2."""
+    threads = numba.get_num_threads()
+    numba.set_num_threads(1)
+    try:
+        return _kernel_by_n(repeats)
+    finally:
+        numba.set_num_threads(threads)
+
+
+def _kernel_by_n(repeats: int) -> dict:
+    import gymnasium as gym
+
+    import quad_env  # noqa: F401
+
+    batches = {}
+    for n in BY_N_SIZES:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore")
+            envs = gym.make_vec("QuadTrackingResidual-v0", num_envs=n, vectorization_mode="vector_entry_point")
+        envs.reset(seed=0)
+        raw = envs.unwrapped
+        batch = raw.batch
+        batch.step(raw._action)  # (compiles or loads)
+        size = sum(record_bytes(r) for r in (batch.lanes, batch.outputs, batch.expert_state)) + batch.actions.nbytes
+        batches[n] = (envs, raw, batch, size)
+    ns: dict = {n: [] for n in BY_N_SIZES}
+    for r in range(repeats):
+        order = list(batches.items())
+        for n, (envs, raw, batch, _) in order if r % 2 == 0 else order[::-1]:  # (the order turns each round)
+            steps = max(10, min(BY_N_MAX_STEPS, BY_N_DRONE_STEPS // n))
+            episodes = max(1, -(-BY_N_DRONE_STEPS // (n * steps)))  # (a small batch: several episodes)
+            wall = 0.0
+            for episode in range(episodes):
+                envs.reset(seed=r * episodes + episode)
+                for _ in range(BY_N_START):
+                    batch.step(raw._action)
+                start = time.perf_counter()
+                for _ in range(steps):
+                    batch.step(raw._action)
+                wall += time.perf_counter() - start
+            ns[n].append(wall * 1e9 / (n * steps * episodes))
+    rows = [{"n": n, "record_bytes_per_drone": batches[n][3] / n, "ns_per_drone_step": statistics.median(v),
+             "rounds": v} for n, v in ns.items()]
+    for envs, *_ in batches.values():
+        envs.close()
+    return {"rows": rows, "start_step": BY_N_START, "l2_bytes": cache_bytes(2), "l3_bytes": cache_bytes(3)}
+
+
 def phase_profile(repeats: int, n: int = 4096, steps: int = 200) -> dict:
     """ns per drone-step of each phase of the environment kernel within real steps: a vector env of
     ``n`` drones, zero residual, ``steps`` steps from a reset on one thread, run through
@@ -187,8 +275,9 @@ def main(argv=None) -> int:
     numba.set_num_threads(available)
     by_plan = [plans(n, args.repeats) for n in PLAN_SIZES] if available >= 2 else []
     phases = phase_profile(args.repeats)
+    by_n = kernel_by_n(args.repeats)
     out = {**machine_facts(), "repeats": args.repeats, "closed_loop_steps": CLOSED_STEPS,
-           "env_steps": ENV_STEPS, "rows": rows, "plans": by_plan, "phases": phases}
+           "env_steps": ENV_STEPS, "rows": rows, "plans": by_plan, "phases": phases, "kernel_by_n": by_n}
     Path(args.out).write_text(json.dumps(out, indent=2) + "\n", encoding="utf-8")
     for row in rows:
         print(f"{row['threads']} thread(s), {row['n']} drones: closed {row['closed_loop'] / 1e6:.3f} M, "
@@ -200,6 +289,9 @@ def main(argv=None) -> int:
               f"paired {entry['pool_ratio']:.2f} x); the batch chose {entry['chosen']}")
     for name, ns in phases["ns_per_drone_step"].items():
         print(f"  {name:15s} {ns:7.1f} ns per drone-step")
+    for row in by_n["rows"]:
+        print(f"env kernel, 1 thread, {row['n']} drones ({row['record_bytes_per_drone']:.0f} B of records per drone): "
+              f"{row['ns_per_drone_step']:.0f} ns per drone-step")
     print(f"wrote {args.out}")
     return 0
 

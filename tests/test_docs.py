@@ -119,6 +119,42 @@ def test_the_env_plan_table_names_the_faster_plan_from_the_numbers():
     assert "| 1024 | 2.000 M | 2.500 M | parallel, 1.25 x | parallel | 2.200 M | 1.12 x |" in text
 
 
+@pytest.mark.parametrize("judged_ns, words", [(530.0, "changes by +6% (within ±10%): at the judged size most"),
+                                               (600.0, "rises by +20%: that much of it is bringing"),
+                                               (400.0, "falls by -20%: the small batch's fixed costs")])
+def test_the_env_kernel_cache_verdict_follows_the_numbers(judged_ns, words):
+    """Against the largest N whose records fit in L2 (1024 x 400 B here, not 256), at the judged 4096."""
+    from quad_env.benchmark import env_kernel_by_n_table
+
+    rows = [{"n": 256, "record_bytes_per_drone": 400.0, "ns_per_drone_step": 900.0},
+            {"n": 1024, "record_bytes_per_drone": 400.0, "ns_per_drone_step": 500.0},
+            {"n": 4096, "record_bytes_per_drone": 400.0, "ns_per_drone_step": judged_ns}]
+    text = env_kernel_by_n_table({"rows": rows, "start_step": 30, "l2_bytes": 512 << 10, "l3_bytes": 32 << 20}, 5)
+    assert "| 1024 | 400 KB (400 B per drone) | 500 |" in text and "L2 512 KB per core, L3 32.0 MB" in text
+    assert "From N = 1024, whose records (400 KB) fit in one core's L2, to the judged N = 4096 (1.6 MB)" in text
+    assert words in text
+
+
+def test_the_env_kernel_cache_verdict_pairs_the_rounds():
+    """A slow moment in one round hits both of its figures, not the verdict: the median of the
+    paired ratios (1.04, 1.05, 1.6), not the ratio of the medians (800 / 500)."""
+    from quad_env.benchmark import env_kernel_by_n_table
+
+    rows = [{"n": 256, "record_bytes_per_drone": 400.0, "ns_per_drone_step": 500.0, "rounds": [500.0, 1000.0, 500.0]},
+            {"n": 4096, "record_bytes_per_drone": 400.0, "ns_per_drone_step": 800.0, "rounds": [520.0, 1050.0, 800.0]}]
+    text = env_kernel_by_n_table({"rows": rows, "start_step": 30, "l2_bytes": 512 << 10}, 3)
+    assert "changes by +5% (within ±10%)" in text
+
+
+def test_the_env_kernel_cache_verdict_says_nothing_without_a_batch_within_l2():
+    from quad_env.benchmark import env_kernel_by_n_table
+
+    rows = [{"n": 4096, "record_bytes_per_drone": 1600.0, "ns_per_drone_step": 500.0}]
+    for l2 in (None, 1 << 20):  # (unknown, or 4096 x 1600 B does not fit)
+        text = env_kernel_by_n_table({"rows": rows, "start_step": 30, "l2_bytes": l2}, 5)
+        assert "| 4096 | 6.2 MB (1,600 B per drone) | 500 |" in text and "From N" not in text
+
+
 def test_the_env_phase_table_lists_every_phase_and_the_closed_loop():
     from quad_env.benchmark import ENV_PHASES, env_phase_table
 
@@ -175,6 +211,30 @@ def test_the_clocked_kernel_that_env_cost_times_steps_as_the_environment_kernel(
     assert clock[:-1].min() > 0  # every phase was timed
     plain.close()
     clocked.close()
+
+
+def test_env_cost_times_the_kernel_by_n_with_the_drones_records(monkeypatch):
+    """scripts/env_cost.py's kernel_by_n, on small batches: a row per N with its rounds, the bytes
+    of the drones' records (at least their state, measurement and observation), and the thread
+    count put back."""
+    import importlib.util
+
+    import numba
+
+    spec = importlib.util.spec_from_file_location("env_cost", docblocks.ROOT / "scripts" / "env_cost.py")
+    env_cost = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(env_cost)
+    monkeypatch.setattr(env_cost, "BY_N_SIZES", (16, 48))
+    monkeypatch.setattr(env_cost, "BY_N_DRONE_STEPS", 1200)
+    monkeypatch.setattr(env_cost, "BY_N_MAX_STEPS", 40)  # (16 drones: two episodes of 40 steps)
+    threads = numba.get_num_threads()
+    by_n = env_cost.kernel_by_n(2)
+    assert numba.get_num_threads() == threads
+    assert [row["n"] for row in by_n["rows"]] == [16, 48] and by_n["start_step"] == env_cost.BY_N_START
+    for row in by_n["rows"]:
+        assert len(row["rounds"]) == 2 and min(row["rounds"]) > 0
+        assert row["ns_per_drone_step"] == np.median(row["rounds"])
+        assert 2 * 12 * 8 + 45 * 4 < row["record_bytes_per_drone"] < 20_000
 
 
 def test_env_cost_script_rejects_bad_repeats():
