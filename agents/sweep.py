@@ -652,11 +652,12 @@ def _train_and_evaluate(folder: Path, spec: SweepSpec, tc: TrainConfig, mode: st
 
         numba.set_num_threads(max(1, min(int(cpus), numba.config.NUMBA_NUM_THREADS)))
     started = time.perf_counter()
+    command = spec.command_line()  # (the models' sidecars record the sweep that trained them)
     if mode == "fresh":
         _clear_run_outputs(folder)  # a start that never reached a checkpoint
-        train(tc)
+        train(tc, command=command)
     elif mode == "resume":
-        train(tc, resume=True)  # loads config.yml and the last checkpoint
+        train(tc, resume=True, command=command)  # loads config.yml and the last checkpoint
     elif not (folder / "final_model.zip").exists():
         _finalize_from_checkpoint(folder, latest)
     train_attempt = time.perf_counter() - started

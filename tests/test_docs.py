@@ -245,3 +245,42 @@ def test_env_cost_script_rejects_bad_repeats():
                          capture_output=True, text=True)
     assert run.returncode == 2
     assert run.stderr.strip() == "env_cost.py: --repeats must be at least 1"
+
+
+def test_the_readme_examples_are_the_commands_their_blocks_ran():
+    """The README's main command (its bash block) is the example whose output stands under it, and
+    each readme-* block names the command of quad_env.examples.EXAMPLES it shows."""
+    from quad_env.examples import EXAMPLES, EXAMPLES_DATA, command_line
+
+    readme = (docblocks.ROOT / "README.md").read_text(encoding="utf-8")
+    main = readme.index("<!-- generated: readme-main -->")
+    assert readme[:main].rstrip().endswith(f"```bash\n{command_line('main')}\n```")
+    runs = docblocks.data(EXAMPLES_DATA)["examples"]
+    assert set(runs) == set(EXAMPLES)
+    for name in EXAMPLES:
+        block = docblocks.read_block(readme, "README.md", f"readme-{name}")
+        assert runs[name]["output"].splitlines()[0][:60] in block
+        if name != "main":
+            assert f"$ {command_line(name)}\n" in block
+
+
+def test_a_readme_example_run_for_another_command_is_refused(monkeypatch):
+    from quad_env import examples
+
+    monkeypatch.setitem(examples.EXAMPLES, "simulate", ("simulate", "--controller", "ftrznn"))
+    with pytest.raises(ValueError, match="python scripts/readme_examples.py"):
+        examples.readme_simulate()
+
+
+def test_the_json_example_is_wrapped_without_losing_a_character():
+    import json
+
+    from quad_env.examples import JSON_WIDTH, _wrapped_json
+
+    value = {"controller": "cntsmc", "chattering": [1.2023831058247698] * 9, "status": "ok", "x": None,
+             "long_name_" * 3: 7.462556578560775e-08}
+    text = _wrapped_json(json.dumps(value))
+    assert max(len(line) for line in text.splitlines()) <= JSON_WIDTH and len(text.splitlines()) > 1
+    assert json.loads(" ".join(text.splitlines())) == value
+    spaced = {"description": "a string with spaces " * 8}  # (too wide, but never broken inside a string)
+    assert _wrapped_json(json.dumps(spaced)) == json.dumps(spaced)

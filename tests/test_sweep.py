@@ -323,6 +323,9 @@ def test_sweep_end_to_end_and_resume_after_kill(tmp_path, capsys):
     # the trials are quadtrack train runs: a run folder per trial, with every seed and config
     runs = sorted(Path(t["run_dir"]).name for t in summary["trials"])
     assert len(set(runs)) == 4 and all((out / "trials" / r / "final_model.zip").exists() for r in runs)
+    command = json.loads((out / "sweep.json").read_text())["command"]  # what trained each model, in its sidecar
+    assert all(json.loads((out / "trials" / r / "final_model.json").read_text())["training"]["command"] == command
+               for r in runs)
     # every trial started once more than before the kill, except the finished ones
     counts = {Path(t["run_dir"]).name: len(read_attempts(t["run_dir"])) for t in summary["trials"]}
     assert counts == {name: started.get(name, 0) + (name not in finished) for name in counts}

@@ -3,7 +3,7 @@ r"""``quadtrack train``: train a residual (or pure-RL) agent with SAC, TD3 or PP
 Example (the shipped residual policy)::
 
     quadtrack train --algo sac --env QuadResidualBenchmark-v0 --timesteps 200000 --seed 0 --n-envs 4 \
-        --eval-freq 5000 --eval-episodes 10 --out runs/residual-sac
+        --eval-freq 5000 --eval-episodes 30 --out runs/residual-sac
 
 Hyperparameters come from ``agents/hyperparams/<algo>.yml`` (entry of the environment id,
 including its ``env_kwargs``); ``--hyperparams k=v`` overrides them and ``--env-kwargs k=v``
