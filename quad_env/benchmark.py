@@ -378,7 +378,6 @@ ENV_PHASES = {
     "after_plant": "divergence, safe box, reward terms",
     "measure": "the measurement",
     "expert": "the expert's next command (its reference rows included; for a reset drone, its u copied out)",
-    "reference_rows": "of which: the reference rows gathered per drone",
     "observe": "the observation, penalty and flags",
 }
 
@@ -403,7 +402,7 @@ def env_phase_table(phases: dict, rows: list) -> str:
     for name, what in ENV_PHASES.items():
         if name in ns:
             lines.append(f"| {what} | {ns[name]:.1f} |")
-    parts = sum(v for k, v in ns.items() if k in ENV_PHASES and k not in ("block", "reference_rows"))
+    parts = sum(v for k, v in ns.items() if k in ENV_PHASES)
     what = "the whole step** (wall time" if phases.get("method") else "the whole block** (one block of env_blocks"
     lines.append(f"| **{what}; the phases sum to {parts:.0f}) | **{ns['block']:.1f}** |")
     if closed is not None:

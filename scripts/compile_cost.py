@@ -1,6 +1,6 @@
 """What a first ``gym.make`` of an environment compiles, and how long each compiled function takes.
 
-    python scripts/compile_cost.py [--env-id QuadRotorResidualBenchmark-v0] [--top 20]
+    python scripts/compile_cost.py [--env-id QuadTrackingResidual-v0] [--top 20]
 
 Makes the environment in a fresh process with an empty numba cache (a temporary folder, removed
 afterwards), resets and steps it once, and prints the wall time of that, the time LLVM held its

@@ -165,7 +165,7 @@ def test_the_env_phase_table_lists_every_phase_and_the_closed_loop():
     text = env_phase_table({"n": 128, "block": 32, "ns_per_drone_step": ns}, rows)
     for name, what in ENV_PHASES.items():
         assert f"| {what} | {ns[name]:.1f} |" in text
-    parts = sum(v for k, v in ns.items() if k not in ("block", "reference_rows"))  # a part of the expert's
+    parts = sum(v for k, v in ns.items() if k != "block")
     assert f"the phases sum to {parts:.0f}) | **500.0** |" in text
     assert "(1 thread, 128 drones, its blocks in the cache over the horizon) | 250.0 |" in text  # 1e9 / 4e6
     # the closed loop of the phases' N where it was measured

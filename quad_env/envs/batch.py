@@ -60,7 +60,7 @@ PLAN_TRIALS = 5
 #: :data:`PLAN_TRIALS` of each plan): step a new env this often before timing it.
 PLAN_CALLS = 2 * (PLAN_TRIALS + 1)
 
-#: A batch of at least this many serial blocks (1024 drones) runs in parallel without timing
+#: A batch of at least this many serial blocks (of 128 drones: from 897 drones) runs in parallel without timing
 #: the plans (the parallel plan was the faster there on every configuration measured: the
 #: env-cost block of docs/PERFORMANCE.md times both at 1024 and 4096 drones), so that a moment
 #: of load on one core cannot make it choose the serial plan for good.

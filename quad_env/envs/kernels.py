@@ -13,9 +13,10 @@ allocates the others), all lane-major (:mod:`quad_env.lanes`: column b is drone 
 episode (the episode's draws are written into the lanes by :meth:`DroneBatch.write_episode`)
 and drones with ``active[b]`` take one step; the others are left as they are. Per block:
 
-1. per drone: the reset, or the commanded acceleration (expert + residual, or the agent's),
-   u through the nominal G^-1 at the measured attitude, the action-delay buffer, and the
-   disturbance of the period (the shared table, or the drone's sum of sinusoids);
+1. the resets (drone by drone), then, row by row over the drones, the commanded acceleration
+   (expert + residual, or the agent's), u through the nominal G^-1 at the measured attitude,
+   the action-delay buffer, and, where a disturbance acts, the disturbance of the period (the
+   shared table, or the drone's sum of sinusoids);
 2. the plant (:func:`quad_env.plant.advance`, lane-wise over the block), the divergence
    check, the safe box, the reward's error terms, and the noisy measurement;
 3. the expert's next command on the new measurements (:func:`controllers.kernels.control_lanes`,
@@ -1073,11 +1074,13 @@ def env_blocks(blocks, block, reset, active, action, clock, data, helper):
     so they stay in the cache while the thread runs its blocks, and only the drones' state,
     the outputs and the tables travel through memory, whatever N.
 
-    Most phases loop over the drones per row (state component, channel), the layout of the
+    The phases loop over the drones per row (state component, channel), the layout of the
     lane arrays, so that consecutive drones touch consecutive memory and the loops vectorise.
-    Those that read each drone's rows of the reference table (the expert's reference rows, the
-    safe box and the reward's error terms, the observation) go drone by drone instead: a
-    drone's table row is contiguous, and its two indices are found once.
+    The gather of each drone's rows of the reference table (:func:`_gather_reference`, into
+    lanes that the expert, the reward terms and the observation read) goes drone by drone: a
+    drone's table row is contiguous, and its two indices are found once (one row for all
+    where every drone of the block is at the same sample). What the user gets drone-major (the
+    observation, errors, commands) is written drone by drone at the end of its phase.
     The phases take ``data`` (one pointer) and read the records they use from it: handed the
     records themselves, a call copies every field of every record (about a thousand values)
     whatever the phase reads, which made up a third of a single drone's step.
