@@ -33,7 +33,7 @@ def main(argv=None) -> int:
     with tempfile.TemporaryDirectory() as folder:
         for name, command in EXAMPLES.items():
             run = subprocess.run([sys.executable, "-m", "quad_env.cli", *command], cwd=folder, capture_output=True,
-                                 text=True, env=None)
+                                 text=True)
             if run.returncode != 0:
                 print(f"readme_examples.py: quadtrack {' '.join(command)} exited {run.returncode}:\n{run.stderr}",
                       file=sys.stderr)

@@ -284,3 +284,25 @@ def test_the_json_example_is_wrapped_without_losing_a_character():
     assert json.loads(" ".join(text.splitlines())) == value
     spaced = {"description": "a string with spaces " * 8}  # (too wide, but never broken inside a string)
     assert _wrapped_json(json.dumps(spaced)) == json.dumps(spaced)
+
+
+def test_the_readme_examples_script_saves_what_each_command_printed(monkeypatch, tmp_path, capsys):
+    """scripts/readme_examples.py runs each example in its own process and saves its stdout; a
+    command that fails stops it with exit status 1 and the command's stderr."""
+    import importlib.util
+    import json
+
+    from quad_env import examples
+
+    spec = importlib.util.spec_from_file_location("readme_examples", docblocks.ROOT / "scripts" / "readme_examples.py")
+    script = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(script)
+    monkeypatch.setattr(examples, "EXAMPLES", {"short": ("simulate", "--duration", "0.05", "--json")})
+    out = tmp_path / "examples.json"
+    assert script.main(["--out", str(out)]) == 0
+    saved = json.loads(out.read_text())
+    assert saved["examples"]["short"]["argv"] == ["simulate", "--duration", "0.05", "--json"]
+    assert json.loads(saved["examples"]["short"]["output"])["duration"] == 0.05 and "date" in saved
+    monkeypatch.setattr(examples, "EXAMPLES", {"bad": ("simulate", "--duration", "-1")})
+    assert script.main(["--out", str(tmp_path / "bad.json")]) == 1
+    assert "--duration must be a finite number > 0" in capsys.readouterr().err and not (tmp_path / "bad.json").exists()
