@@ -283,3 +283,21 @@ def test_an_error_inside_the_band_only_at_the_end_has_not_settled(quick_run):
     row = next(r for r in _table_rows(report.read_text(encoding="utf-8"), f"{exp.title} ({exp.figures})")
                if r[0] == scenario.name and r[1] == scenario.disturbance_label)
     assert row[2] == "never", row
+
+
+def test_theorem3_premise_bound_is_the_laws_fuzzy_gain_of_v():
+    """The premise's ϱ is the TSFLS as the law evaluates it on (v, v̇ = -P1(v)): its rule base by
+    the sign of v v̇ (the second here), not the first rule base that |v|, |v̇| would select."""
+    from conftest import np_fuzzy_gain, np_p1, np_rho
+
+    from controllers import ARPTNSMC
+    from quad_env.experiments.claims import premise_bound
+
+    c = ARPTNSMC()
+    v = np.array([0.158, -0.158, 0.3, -1.5, 1e-3])
+    got = premise_bound(v, c)
+    v_dot = -np_p1(v, 0.0, c.tp, c.alpha, c.beta, c.mu)
+    law = [np_fuzzy_gain(a, b, c.fuzzy) for a, b in zip(v, v_dot)]
+    first_base = [np_fuzzy_gain(a, b, c.fuzzy, base=1) for a, b in zip(v, v_dot)]
+    np.testing.assert_allclose(got, np.array(law) + np_rho(v, c.mu) * np.abs(v), rtol=1e-12)
+    assert np.all(np.abs(got - (np.array(first_base) + np_rho(v, c.mu) * np.abs(v))) > 1e-6)

@@ -141,18 +141,25 @@ def claim_predefined_time(ctx) -> Verdict:
                    HOLDS if ok_main and ok_sweep else FAILS, ev)
 
 
-def theorem3_premise(run) -> tuple[np.ndarray, np.ndarray]:
-    """(v, ϱ + ρ(v)|v|) per channel at the end of an ARPTNSMC run: v = s + ∫P1(s) of (17), and
-    the disturbance bound of Theorem 3's premise, with ϱ the fuzzy gain of (|v|, |v̇|) and v̇ the
-    designed flow -P1(v) (what the controller's TSFLS sees in the default reading)."""
+def premise_bound(v, controller) -> np.ndarray:
+    """ϱ + ρ(v)|v|, the disturbance bound of Theorem 3's premise, of an ARPTNSMC ``controller`` at
+    v: ϱ the fuzzy gain (TSFLS) of (v, v̇) with v̇ the designed flow -P1(v), as the law computes
+    it in the default reading (its inputs |v|, |v̇|, its rule base chosen by the sign of v v̇:
+    the second, since v v̇ < 0), and ρ of (11)."""
     from controllers.activations import p1, rho
     from controllers.fuzzy import fuzzy_gain
 
-    c = run.scenario.build_controller()
-    v = run.sliding[-1] + run.controller_state.integral[:, run.drone]
+    c = controller
+    v = np.asarray(v, dtype=np.float64)
     v_dot = -p1(v, 0.0, tp=c.tp, alpha=c.alpha, beta=c.beta, mu=c.mu)
-    bound = fuzzy_gain(np.abs(v), np.abs(v_dot), c.fuzzy) + rho(v, c.mu) * np.abs(v)
-    return v, bound
+    return fuzzy_gain(v, v_dot, c.fuzzy) + rho(v, c.mu) * np.abs(v)
+
+
+def theorem3_premise(run) -> tuple[np.ndarray, np.ndarray]:
+    """(v, ϱ + ρ(v)|v|) per channel at the end of an ARPTNSMC run: v = s + ∫P1(s) of (17), and
+    the disturbance bound of Theorem 3's premise (:func:`premise_bound`)."""
+    v = run.sliding[-1] + run.controller_state.integral[:, run.drone]
+    return v, premise_bound(v, run.scenario.build_controller())
 
 
 def claim_theorem3(ctx) -> Verdict:
