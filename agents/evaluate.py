@@ -3,9 +3,10 @@
 All policies fly the same seeded episodes (episode ``k`` is reset with seed ``seed + k``,
 seeds held out from training: see :mod:`agents.config`), in one batched vector environment
 per policy. The episode records come from ``info``: the unnormalised tracking error
-``info["error"]`` (6,) and the commanded input ``info["control"]`` (u, 6) after every control
-step, and ``info["diverged"]`` at the end. The metrics are those of :mod:`quad_env.metrics`
-on these records, at the environment's control period dt:
+``info["error"]`` (6,) and the commanded input ``info["control"]`` (u: 6, or the four rotor
+commands on the rotor plant) after every control step, and ``info["diverged"]`` at the end. The
+metrics are those of :mod:`quad_env.metrics` on these records, at the environment's control
+period dt:
 
 rmse
     tail RMSE ``sqrt(mean ||eps||^2)`` over the second half of the episode;
@@ -13,7 +14,8 @@ max_error
     ``max ||eps||`` over the same tail;
 chattering
     the chattering index of :func:`quad_env.metrics.chattering_index` (total variation of u
-    per second over the tail) *averaged over the six channels* of u;
+    per second over the tail) *averaged over the channels* of u (six; four rotor commands on the
+    rotor plant);
 control_effort
     ``int ||u||^2 dt`` over the whole episode;
 diverged_share
@@ -25,7 +27,8 @@ so its numbers would mislead); both are ``None`` if every episode diverged.
 
 The expert alone is the residual environment driven with a zero action, which reproduces
 the expert's closed loop exactly; pure RL is a model trained on ``QuadTracking-v0`` flying
-the same episodes of that environment (same keyword arguments, same seeds).
+the same episodes (the same scenario keywords and seeds; the expert's and the residual's keywords
+dropped, the pure model's own action keywords kept: :func:`pure_rl_env_kwargs`).
 """
 
 from __future__ import annotations
@@ -282,7 +285,8 @@ def evaluate_models(env_id: str, env_kwargs: dict, models: list, *, episodes: in
     ``"pure_rl_per_seed"``
         per pure-RL model: its seed, path and summary;
     ``"lowpass"``
-        the tuned alpha and its tuning table (when the low-pass baseline is flown);
+        the tuned alpha and its tuning table (when the low-pass baseline is flown; only
+        ``{"alpha": x}`` when the alpha was given);
     ``"geometric"``
         ``{"gains": ...}``, the geometric baseline's gains (None: its vehicle's preset; else
         ``geometric_gains``, e.g. :func:`agents.baselines.tune_geometric`'s).
@@ -400,7 +404,8 @@ def load_pretrained_rotor() -> list:
 def pretrained_rotor_study(script: str, description: str, default_episodes: int, run, data: Path, markdown,
                            argv=None) -> None:
     """The command line of the scripts that study the shipped rotor residuals
-    (scripts/rotor_residual_analysis.py, rotor_divergence_study.py, rotor_geometric_tuning.py).
+    (scripts/rotor_residual_analysis.py, rotor_divergence_study.py, rotor_geometric_tuning.py,
+    rotor_shield_study.py).
 
     Reads ``--episodes`` (at least 2; a smaller value is refused with exit status 2), runs
     ``run(loaded, episodes)`` on :func:`load_pretrained_rotor`'s policies (torch on one thread),

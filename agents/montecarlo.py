@@ -12,7 +12,7 @@ Seeding: episode ``k`` is drone ``k - start`` of its chunk, reset with seed ``se
 (``reset(seed=[...])`` seeds each sub-environment, as a ``gym.make`` env reset with that seed),
 so the episodes do not depend on the chunking, the number of workers or the machine. The
 per-episode metrics are :func:`agents.evaluate.episode_metrics` (tail RMSE, tail max error,
-chattering index averaged over the six channels, control effort; None for a diverged
+chattering index averaged over the channels of u, control effort; None for a diverged
 episode), each computed on that episode's own contiguous records, and the aggregation
 (:mod:`agents.stats`, fixed bootstrap seed) runs on the driver over the episodes in episode
 order: the ``"controllers"`` block of the result is identical for any ``workers`` and

@@ -159,7 +159,7 @@ def model_policy(model, observation_space=None, normalizer: ObsNormalizer | None
 
     ``observation_space`` is the (single) observation space of the environment: the frame
     stacking is read from the widths. The returned policy keeps the stack of one batch of
-    episodes: use a fresh one per batch (as :func:`agents.evaluate.run_episodes` does).
+    episodes: use a fresh one per batch (as :func:`agents.evaluate.evaluate_policy_on` does).
     """
     n_stack = 1 if observation_space is None else frame_stack_of(model, observation_space)
     state = {"stack": None}

@@ -1,7 +1,7 @@
 """What the expert alone does on the residual benchmark: the statistics its docs quote.
 
 :func:`measure` flies ARPTNSMC (the default expert, a zero residual) on many seeded episodes of
-``QuadResidualBenchmark-v0`` and of three variants (no sensor noise; the paper's printed
+``QuadResidualBenchmark-v0`` and of four variants (no sensor noise; the paper's printed
 initial states instead of the benchmark's random ones; the wider disturbance ranges of
 ``sample_hybrid_disturbance``'s defaults; the implicit discretisation of the expert), and
 returns medians, diverged shares and the metrics of ``quadtrack evaluate``.

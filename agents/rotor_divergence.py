@@ -49,8 +49,9 @@ SLOW_SHARE = 0.25  #: lost episodes "are the slow motors" when at most this shar
 
 def study(models: list, env_id: str, env_kwargs: dict, *, episodes: int = DEFAULT_EPISODES,
           seed: int = STUDY_SEED_BASE) -> dict:
-    """The study's JSON (module docstring). ``models``: ``[(seed, model, spec)]`` as loaded by
-    :func:`agents.evaluate.load_pretrained_rotor` (``spec.normalizer()`` their observation
+    """The study's JSON (module docstring). ``models``: ``[(seed, model, spec)]``, rearranged from the
+    ``(model, spec, seed, path)`` of :func:`agents.evaluate.load_pretrained_rotor`
+    (``spec.normalizer()`` their observation
     normalisation); every policy flies the same episodes ``seed .. seed + episodes - 1``."""
     from agents.evaluate import (
         PAIRED_KEYS,

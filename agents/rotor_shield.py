@@ -13,8 +13,8 @@ threshold: the tilt ``max(|phi|, |theta|)`` (measured), the roll and pitch rate 
 tracked, so these are the measured rates), and the highest measured rotor speed ``w_i / w_hover - 1``
 (the allocation saturates near its top). When any one exceeds its threshold the policy's action is
 replaced by 0 for ``hold`` steps (the count restarts while the danger lasts). The residual then
-decays through the environment's residual filter (``residual_filter``, beta = 0.9: a time constant
-of about 0.1 s at 100 Hz) and the expert flies alone.
+decays through the environment's residual filter (``residual_filter``, beta = 0.95 in the shipped
+policies' environment: a time constant of about 0.2 s at 100 Hz) and the expert flies alone.
 
 :func:`study` flies the expert, the unshielded residuals and each shield of :data:`SHIELDS` on the
 same episodes, seeds from :data:`SHIELD_SEED_BASE` on: never used in training, tuning, the report's
@@ -67,7 +67,7 @@ class Shield:
     tilt: float = math.inf         #: max(|phi|, |theta|) measured [rad]
     rate: float = math.inf         #: max(|phi'|, |theta'|) measured [rad/s]
     rotor_speed: float = math.inf  #: max_i w_i / w_hover - 1 measured [1]
-    hold: int = 10                 #: steps the shield stays on after the last danger
+    hold: int = 10                 #: steps the shield is on from the last danger (that step included)
 
     def __post_init__(self):
         if not (isinstance(self.hold, int) and self.hold >= 1):
@@ -103,8 +103,8 @@ def danger(obs, shield: Shield):
 
 def shielded_policy(policy, shield: Shield, record: list | None = None):
     """``policy(obs) -> actions`` with ``shield``: the action rows of the drones whose shield is on
-    are 0. The shield of a drone turns on at a danger and stays on ``hold`` steps after the last
-    one. ``record`` (a list) gets each call's (n,) bools of the shield being on. One batch of
+    are 0. The shield of a drone turns on at a danger and stays on for ``hold`` steps from the last
+    one (that step included). ``record`` (a list) gets each call's (n,) bools of the shield being on. One batch of
     episodes per returned policy (the hold counts are its state)."""
     state = {"hold": None}
 
@@ -138,8 +138,8 @@ def _recorded(policy_factory, record: list):
 
 def study(models: list, env_id: str, env_kwargs: dict, *, shields=SHIELDS, episodes: int = DEFAULT_EPISODES,
           seed: int = SHIELD_SEED_BASE) -> dict:
-    """The study's JSON (module docstring). ``models``: ``[(seed, model, spec)]`` as loaded by
-    :func:`agents.evaluate.load_pretrained_rotor`; every policy flies the episodes
+    """The study's JSON (module docstring). ``models``: ``[(seed, model, spec)]``, rearranged from the
+    ``(model, spec, seed, path)`` of :func:`agents.evaluate.load_pretrained_rotor`; every policy flies the episodes
     ``seed .. seed + episodes - 1``."""
     from agents.evaluate import episode_metrics, evaluate_policy_on, held_out_seeds, model_policy, zero_policy
     from agents.rotor_divergence import paired_changes, verdict

@@ -61,9 +61,7 @@ import yaml
 
 from agents.config import ALGORITHMS, HELDOUT_SEED_BASE, TrainConfig, merge_env_kwargs, resolve_hyperparams, yaml_value
 
-#: the metrics of each trial in summary.json (held-out evaluation of its model)
-TRIAL_METRICS = ("rmse", "chattering", "max_error", "diverged_share")
-#: the metrics aggregated over trials (``control_effort`` as well)
+#: the metrics of each trial in summary.json (held-out evaluation of its model), aggregated over trials
 AGGREGATE_METRICS = ("rmse", "chattering", "max_error", "control_effort", "diverged_share")
 #: objectives the Optuna search may minimise
 OBJECTIVES = ("rmse", "chattering", "max_error")

@@ -7,6 +7,7 @@ CleanRL-style: :func:`train` reads top to bottom, and the whole run is described
 ``config.yml``                 the exact configuration (hyperparameters resolved)
 ``checkpoints/model_N.zip``    the last checkpoint, at N steps (every ``checkpoint_freq`` steps)
 ``checkpoints/replay_buffer_N.pkl``  its replay buffer (SAC, TD3)
+``checkpoints/vec_normalize_N.pkl``  its observation normalisation statistics (when normalised)
 ``checkpoints/latest.json``    which files the last checkpoint is (and its steps, starts);
                                written last, atomically, so a crash mid-save leaves the
                                previous checkpoint usable
@@ -19,6 +20,7 @@ CleanRL-style: :func:`train` reads top to bottom, and the whole run is described
                                mean tracking RMSE, mean chattering index, diverged share
                                (the learning curve; metrics as in :mod:`agents.evaluate`)
 ``tb/``                        TensorBoard logs (``tensorboard --logdir runs/NAME/tb``)
+``summary.json``               at the end: steps, wall time, the best evaluation, interrupted or not
 =============================  ===========================================================
 
 Evaluation during training flies ``eval_episodes`` episodes on separate environments seeded

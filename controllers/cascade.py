@@ -70,7 +70,7 @@ jit = numba.njit(cache=True, nogil=True, error_model="numpy")
 
 #: Parameters of the outer (position) law of the ARPTNSMC cascade: the paper's T_p = 2 and
 #: epsilon_1 = 0.01 make p2's slope at 0 about 127 1/s, a position loop faster than any attitude
-#: loop behind a command filter; T_p = 10, epsilon_1 = 0.05 give about 12 1/s (measured on the
+#: loop behind a command filter; T_p = 10, epsilon_1 = 0.05 give about 7 1/s (chosen on the
 #: butterfly, crazyflie, 500 Hz, tau_m = 0.02 s: docs/ROTORS.md).
 OUTER_ARPTNSMC = {"tp": 10.0, "eps1": 0.05}
 

@@ -3,7 +3,8 @@
 A :class:`CompiledController` describes itself to the compiled loops by two records:
 
 * :meth:`CompiledController.record`: its parameters (a ``NamedTuple`` whose class selects the
-  lane kernel registered with :func:`controllers.kernels.register_control`);
+  lane kernel registered with :func:`controllers.kernels.register_control`, or the channel
+  kernel of a six-channel law registered with :func:`controllers.kernels.register_channels`);
 * :meth:`CompiledController.initial_state`: its persistent state for n drones, a ``NamedTuple``
   of lane arrays (rows: channels, columns: drones) that are all zero at t = 0, e.g. ARPTNSMC's
   integral of P1(s). Nothing else is kept between steps; scratch is the loop's business.

@@ -139,7 +139,7 @@ def reference_lanes(reference: np.ndarray, dt: float, reference_next: np.ndarray
 class ControlScratch(NamedTuple):
     """Scratch lanes of the controllers: the nominal model at the current state,
     cos(phi) cos(theta) (N,), Q(Gamma_2) (6, N) and the diagonal of G(Gamma_1) (6, N), and
-    for the implicit kernels (4, 6, N) for their stages and (6, N) for the iterates of the
+    for the implicit kernels (4, 6, N) for their stages and (8, N) for the iterates of the
     staged scalar solves (:func:`controllers.implicit.p1_resolve_lanes`) with (N,) int64 for
     the indices of the lanes they gather, and (9, N) for what the passes of the explicit
     ARPTNSMC hand on to each other (:func:`controllers.arptnsmc.arptnsmc_channels`)."""

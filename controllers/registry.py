@@ -3,7 +3,8 @@
 The CLI's choices, the environments' ``expert`` keyword, the figures and the reports all read
 :data:`REGISTRY`. Adding a controller means writing its module (a
 :class:`~controllers.compiled.CompiledController` with its records and lane kernel, which
-registers the kernel with :func:`controllers.kernels.register_control`) and adding one
+registers the kernel with :func:`controllers.kernels.register_control`, or a six-channel law's
+with :func:`controllers.kernels.register_channels`) and adding one
 :class:`ControllerSpec` below.
 
 Dynamics

@@ -15,7 +15,8 @@ others (found by parsing their imports, :func:`kernel_modules`). Editing any of 
 configuration, a record's fields) starts a fresh cache.
 
 The folder is ``$NUMBA_CACHE_DIR/quadtrack-<hash>`` when that variable is set, else
-``~/.cache/quadtrack/numba/<hash>``; the five most recent folders are kept.
+``~/.cache/quadtrack/numba/<hash>``; in the latter, the five most recent folders are kept
+(a folder the user names is left alone).
 
 The LLVM option
 ---------------

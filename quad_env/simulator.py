@@ -54,7 +54,7 @@ class SimulationResult:
     reference : (T, 18) [Gamma_d, Gamma_d', Gamma_d''] at the same instants.
     control : (T, N, 6) u applied from that instant (zero-order hold).
     sliding : (T, N, 6) the controller's sliding variable s.
-    final_state : (N, 12) state at the end (t = duration), or at the stop.
+    final_state : (N, 12) state at the end (t = duration), or at the stop ((N, 16) on the rotor plant).
     status : (N,) ``"ok"``, ``"diverged"`` or ``"singular"``.
     steps : (N,) control steps completed.
     extras : dict

@@ -12,8 +12,9 @@ or ``config.yml`` of its run folder); ``--env-kwargs k=v`` overrides single keyw
 of it. The pure-RL model flies ``QuadTracking-v0`` (its own id) with the same scenario
 keywords and seeds (the expert's keywords dropped, its own action_scale kept). Episode k is
 seeded ``seed + k`` with ``seed >= 1000000`` (held out from training). Metrics: see
-:mod:`agents.evaluate` (tail RMSE, tail max error, chattering index averaged over the six
-channels, control effort, diverged share; mean and std over episodes).
+:mod:`agents.evaluate` (tail RMSE, tail max error, chattering index averaged over the channels
+of u (six; the four rotor commands on the rotor plant), control effort, diverged share; mean and
+std over episodes).
 """
 
 from __future__ import annotations

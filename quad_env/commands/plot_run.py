@@ -19,7 +19,8 @@ def add_parser(subparsers):
                               description=__doc__.split("\n\n")[0])
     p.add_argument("runs", nargs="+", help="run folders (from quadtrack train), or one sweep folder")
     p.add_argument("--labels", nargs="*", default=None, help="legend labels, one per run folder")
-    p.add_argument("--out", default=None, help="PNG path (default <first run>/learning_curve.png)")
+    p.add_argument("--out", default=None, help="PNG path (default <first run>/learning_curve.png;"
+                   " for a sweep folder DIR/learning_curves.png)")
     p.add_argument("--title", default=None)
     p.set_defaults(func=run)
     return p

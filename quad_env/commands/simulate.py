@@ -5,14 +5,16 @@ Example::
     quadtrack simulate --controller arptnsmc --trajectory butterfly --disturbance "3*sin(3*t)" \
         --duration 20 --json --save run.npz --plot run.png
 
-The run is :func:`quad_env.simulator.simulate` of model (5) under the chosen controller;
+The run is :func:`quad_env.simulator.simulate` of model (5) (or of the rotor plant, ``--dynamics rotors``)
+under the chosen controller;
 the printed numbers are :func:`quad_env.metrics.run_summary` (the same numbers
 ``quadtrack reproduce`` computes). Every input is checked before the run (names, x0, dt,
 T_p, the disturbance expression, and that the ``--save``/``--plot`` files can be written),
 so a bad input costs no simulation time: it prints one line and exits with status 2.
 
 The helpers of this module (:func:`parse_x0`, :func:`check_writable`,
-:func:`build_controller`, :func:`plot_run`) are shared with ``quadtrack compare``.
+:func:`build_controller`, the scenario arguments and checks) are shared with ``quadtrack compare``,
+which draws its own figure.
 """
 
 from __future__ import annotations
@@ -305,7 +307,8 @@ def plot_run(result, path, title: str = "") -> None:
 # --------------------------------------------------------------------------------------
 def add_parser(subparsers) -> None:
     p = subparsers.add_parser("simulate", help="run one controller on one scenario",
-                              description="Closed-loop simulation of model (5) under one controller.")
+                              description="Closed-loop simulation of model (5), or of the rotor plant, "
+                                          "under one controller.")
     p.add_argument("--controller", choices=controller_names(None), default="arptnsmc",
                    help="controller (default arptnsmc; geometric: --dynamics rotors only)")
     add_scenario_arguments(p)

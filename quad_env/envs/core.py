@@ -5,8 +5,8 @@ Gymnax style: everything that does not change during an episode lives in the fro
 arguments of ``gym.make``; everything that does lives in the per-drone arrays of
 :class:`quad_env.envs.batch.DroneBatch`, and the compiled kernels of
 :mod:`quad_env.envs.kernels` are functions of (state arrays, params arrays).
-:func:`build_tables` turns the params into the flat arrays the kernels read (the
-configuration vector, reference tables, the shared disturbance table).
+:func:`build_config` turns the params into the record the kernels read (:class:`EnvConfig`:
+the settings, the reference tables, the shared disturbance table).
 
 The keyword arguments are documented in :data:`KWARG_DOCS` (and in docs/ENVIRONMENTS.md).
 """
@@ -637,8 +637,8 @@ class EnvConfig(NamedTuple):
     reuse_sliding: bool         #: the expert (ARPTNSMC) computes the observed s of (15) itself
     reward: RewardWeights
     surface: ActivationParams   #: the observed surface (15)
-    action_scale: np.ndarray    #: (6,) authority of a = +-1 (tracking) or of the residual
-    action_offset: np.ndarray   #: (6,) acceleration at zero action (tracking env only)
+    action_scale: np.ndarray    #: (action size,) authority of a = +-1 (tracking) or of the residual
+    action_offset: np.ndarray   #: (action size,) command at zero action (tracking env only; rotors: speed, thrust)
     noise_std: np.ndarray       #: (12,) sensor noise std per state component
     smoothness_scale: np.ndarray  #: (6,) normalisation of the change of commanded acceleration
     control_scale: np.ndarray   #: (control size,) normalisation of the applied command's change (command_variation)

@@ -372,7 +372,8 @@ DISCRETIZATION_STYLE = {"explicit": {"color": "tab:blue", "marker": "o", "ls": "
 def discretization_figure(path, experiment, runner, settings) -> None:
     """(a) tail RMSE and (b) chattering index of explicit and implicit ARPTNSMC against the
     control period (butterfly; delta = 0 and 3 sin 3t); (c) settling time from Fig. 7's
-    initial states at the settings' period. Diverged runs are marked on the top edge."""
+    initial states at the settings' period. Diverged runs: dotted vertical lines in (a) and (b),
+    an "x" near the top of (c)."""
     fig = _figure(17, 5)
     a, b, c = fig.subplots(1, 3)
     from quad_env.experiments.scenarios import study_periods

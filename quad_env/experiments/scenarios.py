@@ -87,8 +87,9 @@ class Scenario:
         Control period [s] of this run; ``None`` is the settings'. The plant's RK4 step
         stays the settings' (dt / substeps): the run takes as many substeps as that needs.
     divergence_limit : float or None
-        The simulator's divergence limit (``None``: its default, 1e6); Fig. 7's largest
-        initial state starts beyond 1e6 (kilometres and m/s of that order).
+        The simulator's divergence limit (``None``: its default, 1e6); from Fig. 7's largest
+        initial state (kilometres from the reference) the state passes 1e6 within the first
+        control step.
     """
 
     controller: str
@@ -275,8 +276,8 @@ def study_periods(settings) -> tuple:
 def discretization_study(settings) -> Experiment:
     """Explicit against implicit ARPTNSMC (issue 9): butterfly at every control period of
     ``settings.discretization_periods`` (delta = 0 and 3 sin 3t), Fig. 7's four initial
-    states at the settings' period (divergence limit 1e12, so that Gamma_0^(4), 2.8 km and
-    its velocities off, is not stopped at the start), and the hybrid disturbance."""
+    states at the settings' period (divergence limit 1e12, so that the run from Gamma_0^(4),
+    kilometres off, is not stopped in its first step), and the hybrid disturbance."""
     scenarios = []
     for disc in ("explicit", "implicit"):
         name = f"ARPTNSMC, {disc}"
