@@ -24,6 +24,7 @@ import numpy as np
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
+from controllers.cascade import OUTER_ARPTNSMC  # noqa: E402
 from controllers.registry import make_controller  # noqa: E402
 from quad_env.metrics import run_summary  # noqa: E402
 from quad_env.rotors import make_vehicle  # noqa: E402
@@ -41,6 +42,13 @@ SINE_XYZ = "[3*sin(3*t), 3*sin(3*t), 3*sin(3*t), 0, 0, 0]"
 DISTURBANCES = (("0", "0"), (SINE_XYZ, "3 sin 3t on x, y, z"), ("hybrid", "paper's hybrid"))
 RATES = ((0.002, "500 Hz"), (0.01, "100 Hz"))
 LOST = 0.5  #: tail position RMSE [m] beyond which a run counts as lost (not tracking)
+
+
+def p2_slope(tp: float, eps1: float) -> float:
+    """p2'(0) of (12) for T_p, epsilon_1 (the other activation parameters the paper's)."""
+    from controllers.activations import p2
+
+    return float(p2([0.0], tp=tp, eps1=eps1, slope=True)[0])
 
 
 def run_one(name, options, vehicle, dt, disturbance, duration):
@@ -227,8 +235,10 @@ def main(argv=None) -> int:
     sine_met = ok
     lines += [""] + ([] if sine_met else [
               "Why the disturbance target is missed: the cascade's outer ARPTNSMC has to be slow "
-              "(T_p = 10, epsilon_1 = 0.05 instead of the paper's 2 and 0.01: p2's slope at 0 drops from "
-              "about 127 1/s to about 12 1/s) to stay below the bandwidth of the attitude loop behind "
+              f"(T_p = {OUTER_ARPTNSMC['tp']:g}, epsilon_1 = {OUTER_ARPTNSMC['eps1']:g} instead of the paper's 2 "
+              f"and 0.01: p2's slope at 0 drops from about {p2_slope(2.0, 0.01):.0f} 1/s to about "
+              f"{p2_slope(OUTER_ARPTNSMC['tp'], OUTER_ARPTNSMC['eps1']):.0f} 1/s) to stay below the bandwidth "
+              "of the attitude loop behind "
               "the command filter and the rotors; the paper's gains make the cascade unstable. With that "
               "slower surface the position loop rejects a 3 m/s^2 disturbance no better than the "
               "geometric controller's PD loop of 10 rad/s. The robustness the paper measures on model (5) "
