@@ -323,17 +323,13 @@ def env_kernel_by_n_table(by_n: dict, repeats: int) -> str:
 def env_kernel_cache_verdict(rows: list, l2: int | None) -> str:
     """One sentence on :func:`env_kernel_by_n_table`'s rows: the cost per drone-step at
     :data:`JUDGED_N` against the largest N whose records fit in ``l2`` bytes, the median of the
-    rounds' paired ratios where the rows have their rounds ("" where no row fits, or no row is at
-    JUDGED_N)."""
+    rounds' paired ratios ("" where no row fits, or no row is at JUDGED_N)."""
     judged = next((row for row in rows if row["n"] == JUDGED_N), None)
     fits = [row for row in rows if l2 and row["n"] * row["record_bytes_per_drone"] <= l2]
     if judged is None or not fits:
         return ""
     small = max(fits, key=lambda row: row["n"])
-    if "rounds" in judged and "rounds" in small:  # the median of the rounds' paired ratios
-        change = paired_ratio(judged["rounds"], small["rounds"]) - 1.0
-    else:
-        change = judged["ns_per_drone_step"] / small["ns_per_drone_step"] - 1.0
+    change = paired_ratio(judged["rounds"], small["rounds"]) - 1.0  # the median of the rounds' paired ratios
     head = (f"From N = {small['n']}, whose records ({_bytes(small['n'] * small['record_bytes_per_drone'])}) fit in "
             f"one core's L2, to the judged N = {JUDGED_N} "
             f"({_bytes(judged['n'] * judged['record_bytes_per_drone'])}) the kernel's cost per drone-step ")

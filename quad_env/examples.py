@@ -36,11 +36,9 @@ def command_line(name: str) -> str:
     return shlex.join(("quadtrack", *EXAMPLES[name]))
 
 
-def _run(name: str) -> dict:
-    from quad_env import docblocks
-
-    runs = docblocks.data(EXAMPLES_DATA)["examples"]
-    run = runs[name]
+def _run(data: dict, name: str) -> dict:
+    """Example ``name``'s run in ``data`` (:data:`EXAMPLES_DATA`), which must have run its command."""
+    run = data["examples"][name]
     if tuple(run["argv"]) != EXAMPLES[name]:
         raise ValueError(f"{EXAMPLES_DATA} ran {run['argv']} for {name!r}, not {list(EXAMPLES[name])}: "
                          "run python scripts/readme_examples.py")
@@ -74,12 +72,12 @@ def console(name: str, prompt: bool = True) -> str:
     from quad_env.benchmark import machine_label
 
     facts = docblocks.data(EXAMPLES_DATA)
-    run = _run(name)
-    output = run["output"].rstrip("\n")
-    if name == "simulate-json":
+    output = _run(facts, name)["output"].rstrip("\n")
+    wrapped = "--json" in EXAMPLES[name]  # (one line of JSON: wrapped for the page)
+    if wrapped:
         output = _wrapped_json(output)
     head = f"$ {command_line(name)}\n" if prompt else ""
-    note = "; it prints one line, wrapped here" if name == "simulate-json" else ""
+    note = "; it prints one line, wrapped here" if wrapped else ""
     return f"```\n{head}{output}\n```\n\n(`python scripts/readme_examples.py` on {facts['date']}, " \
            f"{machine_label(facts)}{note}.)\n"
 

@@ -126,9 +126,8 @@ def test_the_env_kernel_cache_verdict_follows_the_numbers(judged_ns, words):
     """Against the largest N whose records fit in L2 (1024 x 400 B here, not 256), at the judged 4096."""
     from quad_env.benchmark import env_kernel_by_n_table
 
-    rows = [{"n": 256, "record_bytes_per_drone": 400.0, "ns_per_drone_step": 900.0},
-            {"n": 1024, "record_bytes_per_drone": 400.0, "ns_per_drone_step": 500.0},
-            {"n": 4096, "record_bytes_per_drone": 400.0, "ns_per_drone_step": judged_ns}]
+    rows = [{"n": n, "record_bytes_per_drone": 400.0, "ns_per_drone_step": ns, "rounds": [ns]}
+            for n, ns in ((256, 900.0), (1024, 500.0), (4096, judged_ns))]
     text = env_kernel_by_n_table({"rows": rows, "start_step": 30, "l2_bytes": 512 << 10, "l3_bytes": 32 << 20}, 5)
     assert "| 1024 | 400 KB (400 B per drone) | 500 |" in text and "L2 512 KB per core, L3 32.0 MB" in text
     assert "From N = 1024, whose records (400 KB) fit in one core's L2, to the judged N = 4096 (1.6 MB)" in text
@@ -149,7 +148,7 @@ def test_the_env_kernel_cache_verdict_pairs_the_rounds():
 def test_the_env_kernel_cache_verdict_says_nothing_without_a_batch_within_l2():
     from quad_env.benchmark import env_kernel_by_n_table
 
-    rows = [{"n": 4096, "record_bytes_per_drone": 1600.0, "ns_per_drone_step": 500.0}]
+    rows = [{"n": 4096, "record_bytes_per_drone": 1600.0, "ns_per_drone_step": 500.0, "rounds": [500.0]}]
     for l2 in (None, 1 << 20):  # (unknown, or 4096 x 1600 B does not fit)
         text = env_kernel_by_n_table({"rows": rows, "start_step": 30, "l2_bytes": l2}, 5)
         assert "| 4096 | 6.2 MB (1,600 B per drone) | 500 |" in text and "From N" not in text
