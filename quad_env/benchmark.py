@@ -49,7 +49,8 @@ ROTOR_DT = 2e-3
 
 def machine_facts() -> dict:
     """``date`` (UTC, ISO 8601), ``machine`` (the CPU model, from /proc/cpuinfo where there is
-    one), ``vector_isa`` (the widest vector instructions the CPU reports, ``AVX-512``, ``AVX2``
+    one), ``cpu_family`` and ``cpu_model`` (its family and model numbers, where /proc/cpuinfo
+    gives them), ``vector_isa`` (the widest vector instructions the CPU reports, ``AVX-512``, ``AVX2``
     or ``AVX``, which numba compiles the kernels for; where /proc/cpuinfo says), ``cpus``
     (usable CPUs) and ``load_average`` (1 min, where available) of this run."""
     import datetime
@@ -58,11 +59,15 @@ def machine_facts() -> dict:
 
     model = platform.processor() or platform.machine()
     flags: set = set()
+    generation: dict = {}
     try:
         with open("/proc/cpuinfo", encoding="utf-8") as handle:
             for line in handle:
-                if line.startswith("model name"):
+                key = line.split(":", 1)[0].strip()
+                if key == "model name":
                     model = line.split(":", 1)[1].strip()
+                elif key in ("cpu family", "model") and line.split(":", 1)[1].strip().isdigit():
+                    generation[key] = int(line.split(":", 1)[1])
                 elif line.startswith("flags"):
                     flags = set(line.split(":", 1)[1].split())
                     break
@@ -78,6 +83,8 @@ def machine_facts() -> dict:
                None)
     if isa is not None:
         facts["vector_isa"] = isa
+    if len(generation) == 2:  # (a virtual machine's model name can hide the generation: "AMD EPYC")
+        facts["cpu_family"], facts["cpu_model"] = generation["cpu family"], generation["model"]
     if hasattr(os, "getloadavg"):
         facts["load_average"] = float(os.getloadavg()[0])
     return facts
@@ -85,9 +92,14 @@ def machine_facts() -> dict:
 
 def machine_label(facts: dict) -> str:
     """The machine of a run's JSON as the docs name it: the CPU model and, where the run
-    recorded it, its vector instructions ("AMD EPYC (AVX2)")."""
+    recorded them, its vector instructions and its family and model numbers ("AMD EPYC (AVX2)",
+    "AMD EPYC (AVX2, family 23 model 1)": a virtual machine's CPU name can stand for several
+    generations, whose speeds differ)."""
     model = facts.get("machine", "?")
-    return f"{model} ({facts['vector_isa']})" if facts.get("vector_isa") else model
+    details = [facts["vector_isa"]] if facts.get("vector_isa") else []
+    if facts.get("cpu_family") is not None and facts.get("cpu_model") is not None:
+        details.append(f"family {facts['cpu_family']} model {facts['cpu_model']}")
+    return f"{model} ({', '.join(details)})" if details else model
 
 
 #: The shared peer script (crazyflow's closed loop), beside the repository.

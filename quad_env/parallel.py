@@ -19,8 +19,13 @@ woken by the host (tens of microseconds per call on the 2-core machine of
 docs/PERFORMANCE.md). :class:`ServedBlocks` hands off without them while the calls come in
 quick succession: a helper thread, once woken, stays inside the compiled kernel after its
 blocks and spins on the shared control array (:data:`CONTROL_SLOTS`) for the next call's
-(:func:`next_call`, :data:`SERVE_SPINS` polls), and the calling thread waits for the last block
-in compiled code too (:func:`wait_blocks`). A helper that sees no call within its spins
+(:func:`next_call`), and the calling thread waits for the last block in compiled code too
+(:func:`wait_blocks`). How long a helper spins follows the gaps between the calls
+(:func:`serve_window`: from a quarter of a millisecond up to 2 ms where the calls come that
+close), timed in polls of this machine (:func:`poll_seconds`). A fixed quarter of a millisecond,
+until 2026-12-24, was shorter than a step's Python part at 4096 drones on a slower machine
+(350-500 us on a 2 GHz Zen 1), whose helper then went back to the pool at nearly every step
+(297 of 300) and was woken again through it. A helper that sees no call within its spins
 returns to the pool; the next call wakes it again through the pool. The calling thread never
 depends on a helper: it claims blocks like the helpers do, so a late or absent helper only
 takes fewer of them.
@@ -33,6 +38,7 @@ import platform
 import threading
 import weakref
 from concurrent.futures import ThreadPoolExecutor
+from time import perf_counter
 
 import llvmlite.ir as ir
 import numba
@@ -47,23 +53,71 @@ _LOCK = threading.Lock()
 #: The slots of a :class:`ServedBlocks` control array: the block claims (``NEXT``, ``END``,
 #: ``PARTS``: :func:`claim_block`), the blocks done in the current call (``DONE``), the number
 #: of the call (``CALL``), the polls a helper makes for the next call before it returns to the
-#: pool (``SPINS``: :data:`SERVE_SPINS` unless set), and from ``SERVING`` on, one flag per
+#: pool (``SPINS``: :attr:`ServedBlocks.spins`), and from ``SERVING`` on, one flag per
 #: helper thread t >= 1 (slot ``SERVING + t``): 1 while it serves the calls or has been woken to.
 NEXT, END, PARTS, DONE, CALL, SPINS, SERVING = 0, 1, 2, 3, 4, 5, 6
 CONTROL_SLOTS = ("next", "end", "parts", "done", "call", "spins", "serving")
 
 _X86 = platform.machine().lower() in ("x86_64", "amd64", "i386", "i686")
 
-#: Polls of the control array a helper makes for the next call before it returns to the pool:
-#: about a quarter of a millisecond (a poll is a ``pause`` of about 30 ns on x86,
-#: :func:`spin_pause`; an atomic read of a few ns elsewhere), longer than a vector env's step
-#: spends outside its kernel (70-120 us at 4096 drones on the machine of docs/PERFORMANCE.md)
-#: and short against a policy's update, which a helper that spins on would slow.
-SERVE_SPINS = 1 << 13 if _X86 else 1 << 16
+#: How long a helper spins for the next call before it returns to the pool (seconds): at least
+#: :data:`SERVE_SECONDS_MIN`, and up to :data:`SERVE_SECONDS_MAX` where the calls of a
+#: :class:`ServedBlocks` come that close together (:func:`serve_window`: the gaps between its
+#: recent calls, which a vector env's step spends outside its kernel: 50-120 us at 4096 drones on
+#: the Zen 3 machine of docs/PERFORMANCE.md, 350-500 us on a Zen 1 machine of 2 GHz), and never
+#: longer, so that a helper does not spin against a policy's update that follows each step.
+SERVE_SECONDS_MIN = 250e-6
+SERVE_SECONDS_MAX = 2e-3
 
-#: Polls the calling thread makes for the last block before it looks at its helpers (whether
-#: one failed) and waits again (a few milliseconds).
-WAIT_SPINS = 1 << 16 if _X86 else 1 << 19
+#: Gaps between calls that :func:`serve_window` looks at (and how often it looks).
+SERVE_GAPS = 16
+
+#: How long the calling thread spins for the last block before it looks at its helpers (whether
+#: one failed) and waits again (seconds).
+WAIT_SECONDS = 3e-3
+
+_POLL_SECONDS: float | None = None
+
+
+def poll_seconds() -> float:
+    """Seconds one poll of a spin takes on this machine (an atomic read and :func:`spin_pause`),
+    measured once per process: the fastest of a few runs of :func:`wait_blocks` on a call that
+    never ends. The spins are counted in polls, whose duration differs tenfold between
+    processors (x86's ``pause`` takes a few cycles on AMD's Zen 1, tens on Zen 2 and 3 and on
+    Intel's cores since Skylake); :func:`polls` turns seconds into polls with it."""
+    global _POLL_SECONDS
+    if _POLL_SECONDS is None:
+        control = np.zeros(SERVING + 1, dtype=np.int64)
+        control[END] = 1  # (DONE stays 0: every poll fails)
+        n = 1 << 14
+        wait_blocks(control, 1)  # (compiles or loads it)
+        best = float("inf")
+        for _ in range(5):
+            start = perf_counter()
+            wait_blocks(control, n)
+            best = min(best, perf_counter() - start)
+        _POLL_SECONDS = max(best / n, 1e-10)
+    return _POLL_SECONDS
+
+
+def polls(seconds: float) -> int:
+    """The polls of a spin of about ``seconds`` on this machine (:func:`poll_seconds`), at least 1."""
+    return max(1, int(round(seconds / poll_seconds())))
+
+
+def serve_window(gaps) -> float:
+    """How long a helper of a :class:`ServedBlocks` should spin for the next call (seconds),
+    given the gaps between its recent calls (seconds, from the end of one to the start of the
+    next): 1.5 times their upper quartile where that is within :data:`SERVE_SECONDS_MAX` (the
+    calls come close enough that spinning beats a wake-up through the pool), clipped to
+    [:data:`SERVE_SECONDS_MIN`, :data:`SERVE_SECONDS_MAX`]; else, and without gaps,
+    :data:`SERVE_SECONDS_MIN`."""
+    if not len(gaps):
+        return SERVE_SECONDS_MIN
+    upper = sorted(gaps)[(3 * len(gaps)) // 4]
+    if upper > SERVE_SECONDS_MAX:
+        return SERVE_SECONDS_MIN
+    return min(SERVE_SECONDS_MAX, max(SERVE_SECONDS_MIN, 1.5 * upper))
 
 
 def compiled_entry(function, *args):
@@ -223,7 +277,7 @@ def current_call(blocks):
 def next_call(blocks, helper, seen):
     """Helper ``helper`` (>= 1) of a :class:`ServedBlocks` call, its blocks run: spin until the
     control array's call number moves on from ``seen``, then return the new one (claim its
-    blocks); -1 when no call came within :data:`SERVE_SPINS` polls (return to the pool), or
+    blocks); -1 when no call came within ``blocks[SPINS]`` polls (return to the pool), or
     for the calling thread (``helper`` 0) and a plain counter.
 
     It reads the number of polls from ``blocks[SPINS]`` as it goes (a test sets it). Before it
@@ -355,7 +409,12 @@ class ServedBlocks:
         if len(per_thread) < threads:
             raise ValueError(f"per_thread has {len(per_thread)} items for {threads} threads")
         self.control = np.zeros(SERVING + threads, dtype=np.int64)
-        self.control[END], self.control[PARTS], self.control[SPINS] = n_blocks, threads, SERVE_SPINS
+        self.control[END], self.control[PARTS] = n_blocks, threads
+        self._fixed_spins: int | None = None
+        self._gaps: list = []
+        self._last_end: float | None = None
+        self._wait_polls = polls(WAIT_SECONDS)
+        self.control[SPINS] = polls(SERVE_SECONDS_MIN)
         self.kernel, self.args, self.per_thread = kernel, tuple(args), list(per_thread)[:threads]
         self._helpers: dict = {}
         # (called without the dispatcher; the two calls here find no helper and run no block)
@@ -366,6 +425,11 @@ class ServedBlocks:
     def __call__(self) -> None:
         """One call: every block run once, on the calling thread and the helpers."""
         control, args = self.control, self.args
+        if self._last_end is not None and self._fixed_spins is None:  # (the helpers' spin follows the gaps)
+            self._gaps.append(perf_counter() - self._last_end)
+            if len(self._gaps) == SERVE_GAPS:
+                control[SPINS] = polls(serve_window(self._gaps))
+                self._gaps.clear()
         wake = self._start(control, self.threads)
         if wake:
             pool = _serve_pool()
@@ -373,8 +437,22 @@ class ServedBlocks:
                 if wake >> helper & 1:
                     self._helpers[helper] = pool.submit(self.kernel, control, *args, self.per_thread[helper], helper)
         self.kernel(control, *args, self.per_thread[0], 0)
-        while not self._wait(control, WAIT_SPINS):
+        while not self._wait(control, self._wait_polls):
             self._check_helpers()
+        self._last_end = perf_counter()
+
+    @property
+    def spins(self) -> int:
+        """The polls a helper makes for the next call before it returns to the pool
+        (``control[SPINS]``; a helper reads it as it spins). By default it follows the gaps
+        between the calls (every :data:`SERVE_GAPS` calls, :func:`serve_window` of their gaps in
+        :func:`polls`); set, it stays as set (a test's 0: return at once, or ``1 << 50``: never)."""
+        return int(self.control[SPINS])
+
+    @spins.setter
+    def spins(self, value: int) -> None:
+        self._fixed_spins = int(value)
+        self.control[SPINS] = self._fixed_spins
 
     def _check_helpers(self) -> None:
         """Raise if a helper failed, or if all have returned and blocks are still not done (the

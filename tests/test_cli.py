@@ -226,6 +226,15 @@ def test_machine_facts_name_the_vector_instructions_the_kernels_are_compiled_for
     assert facts.get("vector_isa") == expected
     assert machine_label({"machine": "AMD EPYC", "vector_isa": "AVX2"}) == "AMD EPYC (AVX2)"
     assert machine_label({"machine": "AMD EPYC"}) == "AMD EPYC"  # the data of earlier runs
+    assert machine_label({"machine": "AMD EPYC", "vector_isa": "AVX2", "cpu_family": 23, "cpu_model": 1}) == \
+        "AMD EPYC (AVX2, family 23 model 1)"
+    try:
+        info = {line.split(":", 1)[0].strip(): line.split(":", 1)[1].strip()
+                for line in open("/proc/cpuinfo", encoding="utf-8") if ":" in line}
+    except OSError:
+        info = {}
+    if info.get("cpu family", "").isdigit() and info.get("model", "").isdigit():
+        assert (facts["cpu_family"], facts["cpu_model"]) == (int(info["cpu family"]), int(info["model"]))
     fake = {"single_drone_steps_per_s": 1.0e6, "batch": [{"n": 64, "drone_steps_per_s": 2.0e6}],
             "peak_memory_mb": 100.0, "threads": 2, "loop": "test", "quick": True}
     monkeypatch.setattr(quad_env.benchmark, "run_benchmarks", lambda quick=False, peer=None: dict(fake))

@@ -8,7 +8,20 @@ import numpy as np
 import pytest
 
 from quad_env import parallel
-from quad_env.parallel import CALL, DONE, SERVING, SPINS, ServedBlocks, block_done, claim_block, current_call, next_call
+from quad_env.parallel import (
+    CALL,
+    DONE,
+    SERVE_GAPS,
+    SERVE_SECONDS_MAX,
+    SERVE_SECONDS_MIN,
+    SERVING,
+    ServedBlocks,
+    block_done,
+    claim_block,
+    current_call,
+    next_call,
+    serve_window,
+)
 
 
 @numba.njit(nogil=True)
@@ -63,7 +76,7 @@ def test_a_helper_serves_successive_calls_without_the_pool_and_returns_when_none
     if numba.get_num_threads() < 2:
         pytest.skip("needs two threads")
     served, ran, _ = _served(32, 2, 300, 2000)
-    served.control[SPINS] = 1 << 50  # (the helper never gives up waiting, whatever the machine's load)
+    served.spins = 1 << 50  # (the helper never gives up waiting, whatever the machine's load)
     submits = []
     pool = parallel._serve_pool()
     original = pool.submit
@@ -77,15 +90,15 @@ def test_a_helper_serves_successive_calls_without_the_pool_and_returns_when_none
         for _ in range(100):
             served()
         assert len(submits) == 1 and not served._helpers[1].done()
-        served.control[SPINS] = 0
+        served.spins = 0
         served._helpers[1].result(timeout=10)  # (it returns)
         assert served.control[SERVING + 1] == 0
-        served.control[SPINS] = 1 << 50
+        served.spins = 1 << 50
         served()
         assert len(submits) == 2 and served.control[SERVING + 1] == 1
     finally:
         pool.submit = original
-        served.control[SPINS] = 0
+        served.spins = 0
     assert ran.sum() == 101 * 32
 
 
@@ -118,3 +131,41 @@ def test_the_calling_thread_never_waits_for_a_helper_that_is_not_there():
     assert ran.sum() == 16 and set(who.tolist()) == {0}
     parallel._after_fork_in_child()
     assert served.control[SERVING:].tolist() == [0, 0]
+
+
+def test_the_serve_window_follows_the_gaps_between_calls_within_its_bounds():
+    assert serve_window([]) == SERVE_SECONDS_MIN
+    assert serve_window([10e-6] * 16) == SERVE_SECONDS_MIN  # (calls close together: the shortest window)
+    assert serve_window([400e-6] * 16) == pytest.approx(600e-6)  # (1.5 times the upper quartile)
+    gaps = [100e-6] * 11 + [800e-6] * 5  # (a quarter of the gaps long: the upper quartile is theirs)
+    assert serve_window(gaps) == pytest.approx(1.2e-3)
+    assert serve_window([1.8e-3] * 16) == SERVE_SECONDS_MAX
+    # calls further apart than the longest window (a policy's update between steps): no long spin
+    assert serve_window([5e-3] * 16) == SERVE_SECONDS_MIN
+    assert serve_window([100e-6] * 11 + [5e-3] * 5) == SERVE_SECONDS_MIN
+
+
+def test_polls_turn_seconds_into_polls_of_this_machine():
+    assert parallel.poll_seconds() > 0
+    assert parallel.polls(1e-3) == pytest.approx(1e-3 / parallel.poll_seconds(), rel=1e-6, abs=1)
+    assert parallel.polls(0.0) == 1
+
+
+def test_served_calls_set_the_helpers_spin_from_their_gaps_unless_it_is_fixed(monkeypatch):
+    clock = [0.0]
+    monkeypatch.setattr(parallel, "perf_counter", lambda: clock[0])
+    served = _served(4, 2, 3 * SERVE_GAPS + 4, 10)[0]
+    assert served.spins == parallel.polls(SERVE_SECONDS_MIN)
+    for _ in range(SERVE_GAPS + 1):  # (the first call has no gap before it)
+        served()
+        clock[0] += 800e-6  # (gaps of 0.8 ms: the window grows beyond the shortest)
+    assert served.spins == parallel.polls(1.2e-3)
+    for _ in range(SERVE_GAPS):
+        served()
+        clock[0] += 10e-3  # (calls far apart: back to the shortest)
+    assert served.spins == parallel.polls(SERVE_SECONDS_MIN)
+    served.spins = 0  # (fixed: the calls leave it)
+    for _ in range(SERVE_GAPS + 1):
+        served()
+        clock[0] += 800e-6
+    assert served.spins == 0
