@@ -154,11 +154,17 @@ def peer_rate(python: str, n: int) -> float | None:
 BENCH_DATA = "docs/data/bench.json"
 
 
-def readme_table() -> str:
-    """The README's performance table, from :data:`BENCH_DATA` (a generated doc block)."""
+#: A ``quadtrack bench --save`` run of the same code on a second machine (docs/PERFORMANCE.md):
+#: a slower processor of the same name, whose verdicts differ from the README's.
+SECOND_BENCH_DATA = "docs/data/bench_zen1.json"
+
+
+def readme_table(path: str = BENCH_DATA) -> str:
+    """The README's performance table, from :data:`BENCH_DATA` (a generated doc block), or the
+    same table of the run saved at ``path``."""
     from quad_env import docblocks
 
-    r = docblocks.data(BENCH_DATA)
+    r = docblocks.data(path)
 
     def rate(x):
         return f"{x / 1e6:.2f} M" if x >= 1e6 else f"{x:,.0f}"
@@ -228,12 +234,37 @@ def readme_table() -> str:
                      f"≥ 0.7 × closed loop at 4096{where}: {share:.2f} ×, {verdict(share, 0.7)}"))
     rows.append(("peak memory (the whole bench run)", f"{r['peak_memory_mb']:.0f} MB", ""))
     load = f", load average {r['load_average']:.2f} at the end" if "load_average" in r else ""
-    lines = [f"`quadtrack bench --save {BENCH_DATA}` on {r.get('date', '?')}, {machine_label(r)}, "
+    lines = [f"`quadtrack bench --save {path}` on {r.get('date', '?')}, {machine_label(r)}, "
              f"{r.get('cpus', '?')} CPUs, numba threads = {r.get('threads', '?')}{load}"
              + (" (quick)" if r.get("quick") else "") + ":", "",
              "| measurement | this run | target |", "| --- | --- | --- |"]
     lines += [f"| {a} | {b} | {c} |" for a, b, c in rows]
     return "\n".join(lines) + "\n"
+
+
+def second_machine_table() -> str:
+    """docs/PERFORMANCE.md's table of the bench run on a second machine (:data:`SECOND_BENCH_DATA`),
+    beside the README's run: the ratios its targets judge, in both (a generated doc block)."""
+    from quad_env import docblocks
+
+    here, there = docblocks.data(BENCH_DATA), docblocks.data(SECOND_BENCH_DATA)
+
+    def ratios(r):
+        batch = {int(e["n"]): e["drone_steps_per_s"] for e in r["batch"]}
+        peer = {int(e["n"]): e for e in r.get("peer", {}).get("batch", [])}.get(4096, {})
+        implicit = next((e for e in r.get("implicit_batch", []) if int(e["n"]) == 4096), {})
+        vector = {int(e["n"]): e for e in r.get("vector_env", [])}.get(4096, {})
+        return [("closed loop, one drone [steps/s]", f"{r['single_drone_steps_per_s']:,.0f}"),
+                ("closed loop, 4096 drones [drone-steps/s]", f"{batch.get(4096, float('nan')) / 1e6:.2f} M"),
+                ("closed loop / crazyflow at 4096", f"{peer['ratio']:.2f}" if "ratio" in peer else "–"),
+                ("implicit / explicit at 4096", f"{implicit['ratio']:.3f}" if "ratio" in implicit else "–"),
+                ("one gym.make env [steps/s]", f"{r['env_steps_per_s']:,.0f}" if "env_steps_per_s" in r else "–"),
+                ("vector env / closed loop at 4096", f"{vector['ratio']:.2f}" if "ratio" in vector else "–")]
+
+    lines = ["| | " + f"{machine_label(here)}, {here.get('date', '?')} (the README's) | "
+             + f"{machine_label(there)}, {there.get('date', '?')} |", "| --- | --- | --- |"]
+    lines += [f"| {a} | {b} | {c} |" for (a, b), (_, c) in zip(ratios(here), ratios(there))]
+    return "\n".join(lines) + "\n\nThat run's table, its verdicts included:\n\n" + readme_table(SECOND_BENCH_DATA)
 
 
 #: The JSON of ``python scripts/peer_comparison.py`` (docs/PERFORMANCE.md).
