@@ -82,9 +82,10 @@ _POLL_SECONDS: float | None = None
 def poll_seconds() -> float:
     """Seconds one poll of a spin takes on this machine (an atomic read and :func:`spin_pause`),
     measured once per process: the fastest of a few runs of :func:`wait_blocks` on a call that
-    never ends. The spins are counted in polls, whose duration differs tenfold between
-    processors (x86's ``pause`` takes a few cycles on AMD's Zen 1, tens on Zen 2 and 3 and on
-    Intel's cores since Skylake); :func:`polls` turns seconds into polls with it."""
+    never ends. The spins are counted in polls, whose duration depends on the processor (x86's
+    ``pause`` takes from a few cycles to over a hundred, by generation) and on the hypervisor;
+    about 30 ns on the Zen 3 and 35 ns on the Zen 1 machine of docs/PERFORMANCE.md.
+    :func:`polls` turns seconds into polls with it."""
     global _POLL_SECONDS
     if _POLL_SECONDS is None:
         control = np.zeros(SERVING + 1, dtype=np.int64)
