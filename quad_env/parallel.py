@@ -21,7 +21,7 @@ quick succession: a helper thread, once woken, stays inside the compiled kernel 
 blocks and spins on the shared control array (:data:`CONTROL_SLOTS`) for the next call's
 (:func:`next_call`), and the calling thread waits for the last block in compiled code too
 (:func:`wait_blocks`). How long a helper spins follows the gaps between the calls
-(:func:`serve_window`: from a quarter of a millisecond up to 2 ms where the calls come that
+(:func:`serve_window`: from a quarter of a millisecond up to 1 ms where the calls come that
 close), timed in polls of this machine (:func:`poll_seconds`). A fixed quarter of a millisecond,
 until 2026-12-24, was shorter than a step's Python part at 4096 drones on a slower machine
 (350-500 us on a 2 GHz Zen 1), whose helper then went back to the pool at nearly every step
@@ -65,9 +65,10 @@ _X86 = platform.machine().lower() in ("x86_64", "amd64", "i386", "i686")
 #: :class:`ServedBlocks` come that close together (:func:`serve_window`: the gaps between its
 #: recent calls, which a vector env's step spends outside its kernel: 50-120 us at 4096 drones on
 #: the Zen 3 machine of docs/PERFORMANCE.md, 350-500 us on a Zen 1 machine of 2 GHz), and never
-#: longer, so that a helper does not spin against a policy's update that follows each step.
+#: longer: what the caller does between the calls may need the helper's core (a policy's update
+#: or forward pass on two threads), and a helper that spins meanwhile takes it for as long.
 SERVE_SECONDS_MIN = 250e-6
-SERVE_SECONDS_MAX = 2e-3
+SERVE_SECONDS_MAX = 1e-3
 
 #: Gaps between calls that :func:`serve_window` looks at (and how often it looks).
 SERVE_GAPS = 16

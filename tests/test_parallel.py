@@ -137,9 +137,9 @@ def test_the_serve_window_follows_the_gaps_between_calls_within_its_bounds():
     assert serve_window([]) == SERVE_SECONDS_MIN
     assert serve_window([10e-6] * 16) == SERVE_SECONDS_MIN  # (calls close together: the shortest window)
     assert serve_window([400e-6] * 16) == pytest.approx(600e-6)  # (1.5 times the upper quartile)
-    gaps = [100e-6] * 11 + [800e-6] * 5  # (a quarter of the gaps long: the upper quartile is theirs)
-    assert serve_window(gaps) == pytest.approx(1.2e-3)
-    assert serve_window([1.8e-3] * 16) == SERVE_SECONDS_MAX
+    gaps = [100e-6] * 11 + [500e-6] * 5  # (a quarter of the gaps long: the upper quartile is theirs)
+    assert serve_window(gaps) == pytest.approx(750e-6)
+    assert serve_window([0.9e-3] * 16) == SERVE_SECONDS_MAX
     # calls further apart than the longest window (a policy's update between steps): no long spin
     assert serve_window([5e-3] * 16) == SERVE_SECONDS_MIN
     assert serve_window([100e-6] * 11 + [5e-3] * 5) == SERVE_SECONDS_MIN
@@ -158,8 +158,8 @@ def test_served_calls_set_the_helpers_spin_from_their_gaps_unless_it_is_fixed(mo
     assert served.spins == parallel.polls(SERVE_SECONDS_MIN)
     for _ in range(SERVE_GAPS + 1):  # (the first call has no gap before it)
         served()
-        clock[0] += 800e-6  # (gaps of 0.8 ms: the window grows beyond the shortest)
-    assert served.spins == parallel.polls(1.2e-3)
+        clock[0] += 400e-6  # (gaps of 0.4 ms: the window grows beyond the shortest)
+    assert served.spins == parallel.polls(600e-6)
     for _ in range(SERVE_GAPS):
         served()
         clock[0] += 10e-3  # (calls far apart: back to the shortest)
@@ -167,5 +167,5 @@ def test_served_calls_set_the_helpers_spin_from_their_gaps_unless_it_is_fixed(mo
     served.spins = 0  # (fixed: the calls leave it)
     for _ in range(SERVE_GAPS + 1):
         served()
-        clock[0] += 800e-6
+        clock[0] += 400e-6
     assert served.spins == 0
