@@ -63,13 +63,14 @@ def machine_facts() -> dict:
     try:
         with open("/proc/cpuinfo", encoding="utf-8") as handle:
             for line in handle:
-                key = line.split(":", 1)[0].strip()
+                key, _, value = line.partition(":")
+                key, value = key.strip(), value.strip()
                 if key == "model name":
-                    model = line.split(":", 1)[1].strip()
-                elif key in ("cpu family", "model") and line.split(":", 1)[1].strip().isdigit():
-                    generation[key] = int(line.split(":", 1)[1])
-                elif line.startswith("flags"):
-                    flags = set(line.split(":", 1)[1].split())
+                    model = value
+                elif key in ("cpu family", "model") and value.isdigit():
+                    generation[key] = int(value)
+                elif key == "flags":
+                    flags = set(value.split())
                     break
     except OSError:
         pass
@@ -159,18 +160,54 @@ BENCH_DATA = "docs/data/bench.json"
 SECOND_BENCH_DATA = "docs/data/bench_zen1.json"
 
 
+def _rate(x: float) -> str:
+    return f"{x / 1e6:.2f} M" if x >= 1e6 else f"{x:,.0f}"
+
+
+def _by_n(entries) -> dict:
+    return {int(e["n"]): e["drone_steps_per_s"] for e in entries}
+
+
+def _peer_ratio(r: dict) -> tuple[float, str]:
+    """(closed loop / crazyflow at 4096, how it was formed) of a saved bench run with a peer."""
+    paired = {int(e["n"]): e for e in r["peer"]["batch"]}.get(4096, {})
+    if "ratio" in paired:  # the median of the rounds' paired ratios (run_benchmarks)
+        return paired["ratio"], f" (median of {len(paired['rounds'])} rounds in turn)"
+    peer = _by_n(r["peer"]["batch"])  # one pair (a quick run, or the data of earlier runs)
+    return (_by_n(r["batch"]).get(4096, 0.0) / peer[4096] if peer.get(4096) else float("nan")), ""
+
+
+def _implicit_ratio(r: dict, entry: dict) -> tuple[float, str]:
+    """(implicit / explicit, how it was formed) of an ``implicit_batch`` entry of a saved run."""
+    if "ratio" in entry:  # the median of the paired ratios of rounds alternating with the explicit loop
+        return entry["ratio"], f" (median of {len(entry['rounds'])} rounds alternating with it)"
+    return entry["drone_steps_per_s"] / _by_n(r["batch"]).get(int(entry["n"]), float("nan")), ""  # (earlier runs)
+
+
+def _vector_share(r: dict) -> tuple[float, str]:
+    """(vector env / closed loop at 4096, how it was formed) of a saved run with a vector env."""
+    vector, batch = _by_n(r["vector_env"]), _by_n(r["batch"])
+    # the closed loop of the vector env's alternating runs (quad_env.envs.benchmark), where
+    # the run has it (earlier runs: the batch row's, measured minutes before)
+    closed = {int(e["n"]): e["closed_loop_drone_steps_per_s"] for e in r["vector_env"]
+              if "closed_loop_drone_steps_per_s" in e}
+    paired = {int(e["n"]): e["ratio"] for e in r["vector_env"] if "ratio" in e}
+    reference = closed.get(4096, batch.get(4096))
+    if 4096 in paired:  # the median of the alternating runs' paired ratios (quad_env.envs.benchmark)
+        return paired[4096], f" (median of the paired ratios of runs alternating with the closed loop's, " \
+                             f"{_rate(reference)})"
+    # runs saved before that key: the ratio of the medians, or of the batch row
+    share = vector.get(4096, 0.0) / reference if reference else float("nan")
+    return share, f" (runs alternating with the closed loop's, {_rate(reference)})" if 4096 in closed else ""
+
+
 def readme_table(path: str = BENCH_DATA) -> str:
     """The README's performance table, from :data:`BENCH_DATA` (a generated doc block), or the
     same table of the run saved at ``path``."""
     from quad_env import docblocks
 
     r = docblocks.data(path)
-
-    def rate(x):
-        return f"{x / 1e6:.2f} M" if x >= 1e6 else f"{x:,.0f}"
-
-    def by_n(entries):
-        return {int(e["n"]): e["drone_steps_per_s"] for e in entries}
+    rate, by_n = _rate, _by_n
 
     def verdict(value, target):
         return "met" if value >= target else "**not met**"
@@ -187,23 +224,14 @@ def readme_table(path: str = BENCH_DATA) -> str:
     rows.append(("closed loop, " + " / ".join(str(n) for n in batch) + " drones",
                  " / ".join(rate(v) for v in batch.values()) + " drone-steps/s", target))
     if peer:
-        paired = {int(e["n"]): e for e in r["peer"]["batch"]}.get(4096, {})
-        if "ratio" in paired:  # the median of the rounds' paired ratios (run_benchmarks)
-            ratio = paired["ratio"]
-            how = f" (median of {len(paired['rounds'])} rounds in turn)"
-        else:  # one pair (a quick run, or the data of earlier runs)
-            ratio = batch.get(4096, 0.0) / peer[4096] if peer.get(4096) else float("nan")
-            how = ""
+        ratio, how = _peer_ratio(r)
         rows.append((f"{r['peer']['name']}, same run, " + " / ".join(str(n) for n in peer) + " drones",
                      " / ".join(rate(v) for v in peer.values()) + " drone-steps/s",
                      f"closed loop ≥ 2 × crazyflow at 4096{how}: {ratio:.2f} ×, {verdict(ratio, 2.0)}"))
     elif "peer" in r:
         rows.append(("crazyflow, same run", r["peer"].get("error", "not measured"), "closed loop ≥ 2 × crazyflow"))
     for entry in r.get("implicit_batch", []):
-        if "ratio" in entry:  # the median of the paired ratios of rounds alternating with the explicit loop
-            ratio, how = entry["ratio"], f" (median of {len(entry['rounds'])} rounds alternating with it)"
-        else:  # (the data of earlier runs: against the batch row)
-            ratio, how = entry["drone_steps_per_s"] / batch.get(int(entry["n"]), float("nan")), ""
+        ratio, how = _implicit_ratio(r, entry)
         rows.append((f"closed loop, implicit ARPTNSMC, {entry['n']} drones (same horizon)",
                      f"{rate(entry['drone_steps_per_s'])} drone-steps/s ({ratio:.3f} of explicit)",
                      f"≥ 0.5 of explicit{how}: {verdict(ratio, 0.5)}"))
@@ -216,19 +244,7 @@ def readme_table(path: str = BENCH_DATA) -> str:
                      f"≥ 60,000: {verdict(r['env_steps_per_s'], 6e4)}"))
     vector = by_n(r.get("vector_env", []))
     if vector:
-        # the closed loop of the vector env's alternating runs (quad_env.envs.benchmark), where
-        # the run has it (earlier runs: the batch row's, measured minutes before)
-        closed = {int(e["n"]): e["closed_loop_drone_steps_per_s"] for e in r["vector_env"]
-                  if "closed_loop_drone_steps_per_s" in e}
-        paired = {int(e["n"]): e["ratio"] for e in r["vector_env"] if "ratio" in e}
-        reference = closed.get(4096, batch.get(4096))
-        if 4096 in paired:  # the median of the alternating runs' paired ratios (quad_env.envs.benchmark)
-            share = paired[4096]
-            where = (f" (median of the paired ratios of runs alternating with the closed loop's, "
-                     f"{rate(reference)})")
-        else:  # runs saved before that key: the ratio of the medians, or of the batch row
-            share = vector.get(4096, 0.0) / reference if reference else float("nan")
-            where = f" (runs alternating with the closed loop's, {rate(reference)})" if 4096 in closed else ""
+        share, where = _vector_share(r)
         rows.append(("vector env, " + " / ".join(str(n) for n in vector) + " drones",
                      " / ".join(rate(v) for v in vector.values()) + " drone-steps/s",
                      f"≥ 0.7 × closed loop at 4096{where}: {share:.2f} ×, {verdict(share, 0.7)}"))
@@ -249,17 +265,16 @@ def second_machine_table() -> str:
 
     here, there = docblocks.data(BENCH_DATA), docblocks.data(SECOND_BENCH_DATA)
 
-    def ratios(r):
-        batch = {int(e["n"]): e["drone_steps_per_s"] for e in r["batch"]}
-        peer = {int(e["n"]): e for e in r.get("peer", {}).get("batch", [])}.get(4096, {})
-        implicit = next((e for e in r.get("implicit_batch", []) if int(e["n"]) == 4096), {})
-        vector = {int(e["n"]): e for e in r.get("vector_env", [])}.get(4096, {})
+    def ratios(r):  # (the README's table's figures: _peer_ratio, _implicit_ratio, _vector_share)
+        implicit = next((e for e in r.get("implicit_batch", []) if int(e["n"]) == 4096), None)
+        closed = _by_n(r["batch"]).get(4096, float("nan"))
         return [("closed loop, one drone [steps/s]", f"{r['single_drone_steps_per_s']:,.0f}"),
-                ("closed loop, 4096 drones [drone-steps/s]", f"{batch.get(4096, float('nan')) / 1e6:.2f} M"),
-                ("closed loop / crazyflow at 4096", f"{peer['ratio']:.2f}" if "ratio" in peer else "–"),
-                ("implicit / explicit at 4096", f"{implicit['ratio']:.3f}" if "ratio" in implicit else "–"),
+                ("closed loop, 4096 drones [drone-steps/s]", f"{closed / 1e6:.2f} M"),
+                ("closed loop / crazyflow at 4096",
+                 f"{_peer_ratio(r)[0]:.2f}" if r.get("peer", {}).get("batch") else "–"),
+                ("implicit / explicit at 4096", f"{_implicit_ratio(r, implicit)[0]:.3f}" if implicit else "–"),
                 ("one gym.make env [steps/s]", f"{r['env_steps_per_s']:,.0f}" if "env_steps_per_s" in r else "–"),
-                ("vector env / closed loop at 4096", f"{vector['ratio']:.2f}" if "ratio" in vector else "–")]
+                ("vector env / closed loop at 4096", f"{_vector_share(r)[0]:.2f}" if r.get("vector_env") else "–")]
 
     lines = ["| | " + f"{machine_label(here)}, {here.get('date', '?')} (the README's) | "
              + f"{machine_label(there)}, {there.get('date', '?')} |", "| --- | --- | --- |"]
