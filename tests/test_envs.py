@@ -429,7 +429,7 @@ def test_random_disturbance_applied_by_kernel_is_the_drawn_sum_of_sinusoids(per_
     select[i] = True
     for k in range(240):  # several re-synchronisations of the rotated sines
         lanes.step[i] = k
-        _disturbances_of_drone(b.data, select, i)
+        _disturbances_of_drone(b.records, select, i)
         times = k * 0.01 + (np.arange(substeps)[:, None] + np.array([0.0, 0.5, 1.0])) * h
         expected = d.values(times) * (times >= (onset or 0.0))[..., None]
         # the scratch lanes are one block wide: drone i's values sit in column 0 (shifted to i)
@@ -438,7 +438,8 @@ def test_random_disturbance_applied_by_kernel_is_the_drawn_sum_of_sinusoids(per_
 
 @numba.njit
 def _disturbances_of_drone(data, select, i):
-    """kernels._disturbances for drone i alone, its scratch addressed from drone i on."""
+    """kernels._disturbances for drone i alone (``data``: the batch's kernels.EnvRecords), its
+    scratch addressed from drone i on."""
     base = data.scratch
     data.scratch = shifted(base, i)
     kernels._disturbances(data, select, i, i + 1)
@@ -564,3 +565,17 @@ def test_render_rgb_array(env_id):
     assert frame.shape[0] > 100 and frame.shape[1] > 100 and frame.std() > 5  # something is drawn
     env.close()
     env.close()  # closing twice is allowed
+
+
+def test_the_phases_records_do_not_depend_on_the_expert():
+    """The phases that do not use the expert take kernels.EnvRecords: its numba type must be the
+    same for every expert and discretisation (those phases then compile once per plant, and an
+    environment with another expert compiles its expert's phase and the block loop only)."""
+    from numba import typeof
+
+    batches = [make("QuadTrackingResidual-v0").unwrapped._batch,
+               make("QuadTrackingResidual-v0", expert="cntsmc",
+                    expert_kwargs={"discretization": "implicit"}).unwrapped._batch,
+               make("QuadTracking-v0").unwrapped._batch]
+    assert len({typeof(b.records) for b in batches}) == 1
+    assert len({typeof(b.data) for b in batches}) == 3  # (the block loop's data: one type per expert)

@@ -176,16 +176,22 @@ class DroneBatch:
 
         They share the drones' records (state, outputs, the expert's state and parameters);
         each has its own scratch lanes and saved expert state, one block wide, which every
-        block the thread runs reuses. ``data.scratch`` and ``data.expert_saved`` are those
-        block-wide records (the NumPy arrays they borrow are kept here)."""
+        block the thread runs reuses. ``data.records.scratch`` and ``data.experts.expert_saved``
+        are those block-wide records (the NumPy arrays they borrow are kept here)."""
         while len(self._thread_data) < threads:
             scratch = self._scratch(self.block)
             expert = self.params.expert
             saved = expert.initial_state(self.block) if expert is not None else ()
-            data = kernels.make_env_data(self.config, self.expert_record, self.nominal, self.lanes,
-                                         self.expert_state, saved, self.outputs, scratch)
-            self._thread_data.append((data, scratch, saved))
+            records = kernels.make_env_records(self.config, self.nominal, self.lanes, self.outputs, scratch)
+            experts = kernels.make_expert_records(self.expert_record, self.expert_state, saved)
+            data = kernels.make_env_data(records, experts)
+            self._thread_data.append((data, scratch, saved, records))
         return [entry[0] for entry in self._thread_data[:threads]]
+
+    @property
+    def records(self) -> kernels.EnvRecords:
+        """The first thread's :class:`kernels.EnvRecords` (the records the phases take)."""
+        return self._thread_data[0][3]
 
     @property
     def scratch(self) -> kernels.EnvScratch:
@@ -385,9 +391,9 @@ class DroneBatch:
         make = (lambda a: a.copy()) if copy else self._empty
         self.outputs = outputs = kernels.EnvOutputs(*(make(a) for a in self.outputs))
         if self._set_outputs is None:  # (the dispatcher's typing of the ten arrays took about 9 us per call)
-            self._set_outputs = compiled_entry(kernels.set_outputs, self._thread_data[0][0], outputs)
-        for data, _, _ in self._thread_data:
-            self._set_outputs(data, outputs)
+            self._set_outputs = compiled_entry(kernels.set_outputs, self._thread_data[0][3], outputs)
+        for entry in self._thread_data:
+            self._set_outputs(entry[3], outputs)
 
     _empty = staticmethod(np.empty_like)  # (tests fill the new arrays instead, to see that a call writes them)
 

@@ -42,7 +42,7 @@ from controllers.activations import p2_scalar
 from controllers.cascade import lag_gain
 from controllers.kernels import REF_NEXT, ControlScratch, control_lanes
 from controllers.rates import SPEED_TAU, rate_loop_lane
-from quad_env._numba_cache import OVERLOAD_OPTIONS, implementation
+from quad_env._numba_cache import OVERLOAD_OPTIONS
 from quad_env.envs.core import (
     OBS_ATTITUDE,
     OBS_ERROR,
@@ -172,6 +172,52 @@ class NoExpert(NamedTuple):
 
 
 @structref.register
+class EnvRecordsType(types.StructRef):
+    """numba type of :class:`EnvRecords`."""
+
+    def preprocess_fields(self, fields):
+        return tuple((name, types.unliteral(typ)) for name, typ in fields)
+
+
+class EnvRecords(structref.StructRefProxy):
+    """The records every phase of a step reads and writes, whatever the expert, in one object.
+
+    ``config`` (EnvConfig), ``nominal`` (the expert's nominal plant), ``lanes`` (DroneLanes),
+    ``outputs`` (EnvOutputs) and ``scratch`` (EnvScratch). Their numba type depends on the plant
+    (model (5) or the rotor plant), not on the expert: the phases that take this object alone
+    (the commands on model (5), the delay, the disturbance, the reward terms, the measurement,
+    the observation) are compiled once per plant and then loaded from the cache for every expert
+    and discretisation; only the expert's own phase and :func:`env_blocks` compile per expert.
+    """
+
+    def __new__(cls, config, nominal, lanes, outputs, scratch):
+        return structref.StructRefProxy.__new__(cls, config, nominal, lanes, outputs, scratch)
+
+
+structref.define_proxy(EnvRecords, EnvRecordsType, ["config", "nominal", "lanes", "outputs", "scratch"])
+
+
+@structref.register
+class ExpertRecordsType(types.StructRef):
+    """numba type of :class:`ExpertRecords`."""
+
+    def preprocess_fields(self, fields):
+        return tuple((name, types.unliteral(typ)) for name, typ in fields)
+
+
+class ExpertRecords(structref.StructRefProxy):
+    """The expert's records: its parameter record (``expert``; :class:`NoExpert` for the tracking
+    environment), its state (``expert_state``, every drone) and the saved state
+    (``expert_saved``, one block wide)."""
+
+    def __new__(cls, expert, expert_state, expert_saved):
+        return structref.StructRefProxy.__new__(cls, expert, expert_state, expert_saved)
+
+
+structref.define_proxy(ExpertRecords, ExpertRecordsType, ["expert", "expert_state", "expert_saved"])
+
+
+@structref.register
 class EnvDataType(types.StructRef):
     """numba type of :class:`EnvData`."""
 
@@ -180,37 +226,46 @@ class EnvDataType(types.StructRef):
 
 
 class EnvData(structref.StructRefProxy):
-    """Everything the kernels of one environment read and write, in one object.
+    """Everything the kernels of one environment read and write, in one object:
+    ``records`` (:class:`EnvRecords`) and ``experts`` (:class:`ExpertRecords`).
 
-    The records (``config``: EnvConfig; ``expert``, ``nominal``, ``expert_state``,
-    ``expert_saved``: the expert's parameter record, nominal plant and two state records;
-    ``lanes``: DroneLanes; ``outputs``: EnvOutputs; ``scratch``: EnvScratch) are built once
-    per environment; passing them as one object costs the compiled call about a
-    microsecond instead of the tens it costs to hand numba each record (a single
-    environment steps one drone, so that cost would dominate its step).
+    The records are built once per environment; passing them as one object costs the compiled
+    call about a microsecond instead of the tens it costs to hand numba each record (a single
+    environment steps one drone, so that cost would dominate its step). They are two objects
+    within it so that the phases that do not use the expert take an object whose type does not
+    depend on the expert (:class:`EnvRecords`).
     """
 
-    def __new__(cls, config, expert, nominal, lanes, expert_state, expert_saved, outputs, scratch):
-        return structref.StructRefProxy.__new__(cls, config, expert, nominal, lanes, expert_state, expert_saved,
-                                                outputs, scratch)
+    def __new__(cls, records, experts):
+        return structref.StructRefProxy.__new__(cls, records, experts)
 
 
-structref.define_proxy(EnvData, EnvDataType, ["config", "expert", "nominal", "lanes", "expert_state",
-                                              "expert_saved", "outputs", "scratch"])
-
-
-@numba.njit(cache=True)
-def make_env_data(config, expert, nominal, lanes, expert_state, expert_saved, outputs, scratch):
-    """The :class:`EnvData` of these records (built in compiled code, so that numba types it once)."""
-    return EnvData(borrowed(config), borrowed(expert), borrowed(nominal), borrowed(lanes), borrowed(expert_state),
-                   borrowed(expert_saved), borrowed(outputs), borrowed(scratch))
+structref.define_proxy(EnvData, EnvDataType, ["records", "experts"])
 
 
 @numba.njit(cache=True)
-def set_outputs(data, outputs):
-    """Point ``data`` (:class:`EnvData`) at the arrays of ``outputs`` (:class:`EnvOutputs`; the
+def make_env_records(config, nominal, lanes, outputs, scratch):
+    """The :class:`EnvRecords` of these records (built in compiled code, so that numba types it once)."""
+    return EnvRecords(borrowed(config), borrowed(nominal), borrowed(lanes), borrowed(outputs), borrowed(scratch))
+
+
+@numba.njit(cache=True)
+def make_expert_records(expert, expert_state, expert_saved):
+    """The :class:`ExpertRecords` of these records."""
+    return ExpertRecords(borrowed(expert), borrowed(expert_state), borrowed(expert_saved))
+
+
+@numba.njit(cache=True)
+def make_env_data(records, experts):
+    """The :class:`EnvData` of an :class:`EnvRecords` and an :class:`ExpertRecords`."""
+    return EnvData(records, experts)
+
+
+@numba.njit(cache=True)
+def set_outputs(records, outputs):
+    """Point ``records`` (:class:`EnvRecords`) at the arrays of ``outputs`` (:class:`EnvOutputs`; the
     caller keeps them alive: :meth:`~quad_env.envs.batch.DroneBatch.renew_outputs`)."""
-    data.outputs = borrowed(outputs)
+    records.outputs = borrowed(outputs)
 
 
 @numba.njit(cache=True)
@@ -757,15 +812,15 @@ def _all_true(flags, lo, hi):
 # The expert (residual environment)
 # --------------------------------------------------------------------------------------
 @jit
-def _expert_lanes(data, reset, active, lo, hi):
+def _expert_lanes(data, experts, reset, active, lo, hi):
     """The expert's command on the new measurements of the reset and stepped drones.
 
     Its state is saved first and put back where its result is not used: drones left as
     they are, drones that went bad earlier in the step (their command and acceleration are
     kept) and drones where G is singular at the measurement (their command is zeroed).
     """
-    cp, pn, cfg, lanes, scr = data.expert, data.nominal, data.config, data.lanes, data.scratch
-    est, est_saved = data.expert_state, data.expert_saved
+    cp, pn, cfg, lanes, scr = experts.expert, data.nominal, data.config, data.lanes, data.scratch
+    est, est_saved = experts.expert_state, experts.expert_saved
     _fill_reference(data, lo, hi)
     # the state of the drones whose result may go unused is saved (a copy of every drone's
     # state, each step, cost a tenth of the phase); G is singular where |tilt| < SINGULAR_TOLERANCE
@@ -887,13 +942,13 @@ def _expert_input(data, lo, hi):
 
 
 @jit
-def _rotor_expert_observe(data, reset, active, lo, hi):
+def _rotor_expert_observe(data, experts, reset, active, lo, hi):
     """Phase 3 on the rotor plant: the expert's virtual accelerations at the new measurement
     without a residual (``est.virtual``, :data:`controllers.cascade.RESIDUAL_DOC`), for the
     observation. A dry run: the expert's state is put back afterwards, and phase 1 of the
     next step runs it for real, with the residual."""
-    cp, pn, cfg, lanes, scr = data.expert, data.nominal, data.config, data.lanes, data.scratch
-    est, est_saved = data.expert_state, data.expert_saved
+    cp, pn, cfg, lanes, scr = experts.expert, data.nominal, data.config, data.lanes, data.scratch
+    est, est_saved = experts.expert_state, experts.expert_saved
     X = _expert_input(data, lo, hi)
     for b in range(lo, hi):
         if reset[b]:
@@ -916,15 +971,15 @@ def _rotor_expert_observe(data, reset, active, lo, hi):
 
 
 @jit
-def _rotor_residual_commands(data, action, reset, active, lo, hi):
+def _rotor_residual_commands(data, experts, action, reset, active, lo, hi):
     """Phase 1 of the residual env on the rotor plant: the residual of ``action``
     (:func:`_rotor_commands`), then the expert at the measurement of t_k with that residual,
     ``out.residual``, added to its virtual accelerations; its rotor commands (and saturation
     flag) are the command of the period. Drones that do not step keep their state. (With
     ``delay_compensation`` it acts on the predicted state, :func:`_expert_input`.)"""
     _rotor_commands(data, action, reset, active, lo, hi)
-    cp, pn, cfg, out, scr = data.expert, data.nominal, data.config, data.outputs, data.scratch
-    est, est_saved = data.expert_state, data.expert_saved
+    cp, pn, cfg, out, scr = experts.expert, data.nominal, data.config, data.outputs, data.scratch
+    est, est_saved = experts.expert_state, experts.expert_saved
     X = _expert_input(data, lo, hi)
     for b in range(lo, hi):
         copy_lane(est_saved, est, b)
@@ -951,69 +1006,70 @@ def _is_rotor_plant(plant) -> bool:
 
 
 def _field(data, path):
-    """The numba type of the field at ``path`` ("expert", "lanes.plant", ...) of an
-    :class:`EnvData` type: fields of the structref, then of the records in it."""
+    """The numba type of the field at ``path`` ("expert", "lanes.plant", ...) of a structref type
+    (:class:`EnvRecords`, :class:`ExpertRecords`): fields of the structref, then of the records in it."""
     typ = data
     for name in path.split("."):
         typ = typ.field_dict[name] if isinstance(typ, types.StructRef) else typ.types[typ.fields.index(name)]
     return typ
 
 
-def expert_phase(data, reset, active, lo, hi):
+def expert_phase(data, experts, reset, active, lo, hi):
     """Phase 3: the expert (nothing for the tracking environment's :class:`NoExpert`; the dry
     run of :func:`_rotor_expert_observe` on the rotor plant)."""
 
 
+# The three phases below are overloads that pick, by the types of the records, the phase's
+# function and call it; that function is compiled on its own, for the records it takes (the
+# phases that do not use the expert for EnvRecords alone: once per plant, whatever the expert).
 @overload(expert_phase, jit_options=OVERLOAD_OPTIONS)
-def _expert_phase(data, reset, active, lo, hi):
-    # (each implementation is the phase's own function, not a wrapper that calls it:
-    # quad_env._numba_cache.implementation)
-    if getattr(_field(data, "expert"), "instance_class", None) is NoExpert:
-        return lambda data, reset, active, lo, hi: None
+def _expert_phase(data, experts, reset, active, lo, hi):
+    if getattr(_field(experts, "expert"), "instance_class", None) is NoExpert:
+        return lambda data, experts, reset, active, lo, hi: None
     if _is_rotor_plant(_field(data, "lanes.plant")):
-        def rotor_impl(data, reset, active, lo, hi):
-            _rotor_expert_observe(data, reset, active, lo, hi)
-        return implementation(_rotor_expert_observe, rotor_impl)
+        def rotor_impl(data, experts, reset, active, lo, hi):
+            _rotor_expert_observe(data, experts, reset, active, lo, hi)
+        return rotor_impl
 
-    def impl(data, reset, active, lo, hi):
-        _expert_lanes(data, reset, active, lo, hi)
-    return implementation(_expert_lanes, impl)
+    def impl(data, experts, reset, active, lo, hi):
+        _expert_lanes(data, experts, reset, active, lo, hi)
+    return impl
 
 
-def command_phase(data, action, reset, active, lo, hi):
+def command_phase(data, experts, action, reset, active, lo, hi):
     """Phase 1: the commands of the stepped drones (:func:`_commands` on model (5);
     :func:`_rotor_commands` on the rotor plant, and the expert with the residual,
     :func:`_rotor_residual_commands`)."""
 
 
 @overload(command_phase, jit_options=OVERLOAD_OPTIONS)
-def _command_phase(data, action, reset, active, lo, hi):
+def _command_phase(data, experts, action, reset, active, lo, hi):
     if not _is_rotor_plant(_field(data, "lanes.plant")):
-        def impl(data, action, reset, active, lo, hi):
+        def impl(data, experts, action, reset, active, lo, hi):
             _commands(data, action, reset, active, lo, hi)
-        return implementation(_commands, impl)
-    if getattr(_field(data, "expert"), "instance_class", None) is NoExpert:
-        def tracking_impl(data, action, reset, active, lo, hi):
+        return impl
+    if getattr(_field(experts, "expert"), "instance_class", None) is NoExpert:
+        def tracking_impl(data, experts, action, reset, active, lo, hi):
             _rotor_commands(data, action, reset, active, lo, hi)
-        return implementation(_rotor_commands, tracking_impl)
+        return tracking_impl
 
-    def residual_impl(data, action, reset, active, lo, hi):
-        _rotor_residual_commands(data, action, reset, active, lo, hi)
-    return implementation(_rotor_residual_commands, residual_impl)
+    def residual_impl(data, experts, action, reset, active, lo, hi):
+        _rotor_residual_commands(data, experts, action, reset, active, lo, hi)
+    return residual_impl
 
 
-def rate_phase(data, reset, active, lo, hi):
+def rate_phase(data, experts, reset, active, lo, hi):
     """Phase 1, after the delay: the rate loop of :func:`_rate_loop` where the tracking env on
     the rotor plant takes thrust and body rates (nothing on model (5) or with an expert)."""
 
 
 @overload(rate_phase, jit_options=OVERLOAD_OPTIONS)
-def _rate_phase(data, reset, active, lo, hi):
+def _rate_phase(data, experts, reset, active, lo, hi):
     if not _is_rotor_plant(_field(data, "lanes.plant")) or \
-            getattr(_field(data, "expert"), "instance_class", None) is not NoExpert:
-        return lambda data, reset, active, lo, hi: None
+            getattr(_field(experts, "expert"), "instance_class", None) is not NoExpert:
+        return lambda data, experts, reset, active, lo, hi: None
 
-    def impl(data, reset, active, lo, hi):
+    def impl(data, experts, reset, active, lo, hi):
         if data.config.thrust_rates:
             _rate_loop(data, reset, active, lo, hi)
     return impl
@@ -1081,9 +1137,18 @@ def env_blocks(blocks, block, reset, active, action, clock, data, helper):
     drone's table row is contiguous, and its two indices are found once (one row for all
     where every drone of the block is at the same sample). What the user gets drone-major (the
     observation, errors, commands) is written drone by drone at the end of its phase.
-    The phases take ``data`` (one pointer) and read the records they use from it: handed the
-    records themselves, a call copies every field of every record (about a thousand values)
-    whatever the phase reads, which made up a third of a single drone's step.
+    The phases take ``data.records`` (:class:`EnvRecords`, one pointer), the expert's phases
+    ``data.experts`` too (:class:`ExpertRecords`), and read the records they use from them:
+    handed the records themselves, a call copies every field of every record (about a thousand
+    values) whatever the phase reads, which made up a third of a single drone's step. The
+    records' type does not depend on the expert, so the phases that take them alone compile
+    once per plant; an environment with another expert or discretisation compiles its expert's
+    phase and this loop only. On the Zen 1 machine of 2026-12-24, from an empty cache in one
+    process (the default residual env, then CNTSMC, FTRZNN implicit, the tracking env): the
+    later three compiled and took their first step in 43.7, 37.0 and 18.5 s, against 84.9,
+    78.7 and 58.4 s with one record for all (the first, 161.8 s against 142.5 s).
+    (The three phase overloads below are not inlined by numba, ``inline="always"``: so inlined,
+    the block loop's own loops after them did not run, a numba fault not looked into further.)
 
     The phases are called from the block loop itself, not from a function per block: numba
     optimises and emits the machine code of every compiled function over everything it calls,
@@ -1092,15 +1157,16 @@ def env_blocks(blocks, block, reset, active, action, clock, data, helper):
     two such levels, a fifth of a first ``gym.make``'s compilation on a cold cache).
     """
     n = reset.shape[0]  # (the lane arrays may be wider: DroneBatch.width)
-    scratch, saved = data.scratch, data.expert_saved
+    records, experts = data.records, data.experts
+    scratch, saved = records.scratch, experts.expert_saved
     moved = False
     call = current_call(blocks)
     ib = claim_block(blocks)
     while True:
         if ib < 0:  # this call's blocks are all claimed
             if moved:  # (moving a record updates the reference count of each of its arrays: once per call)
-                data.scratch = scratch
-                data.expert_saved = saved
+                records.scratch = scratch
+                experts.expert_saved = saved
                 moved = False
             call = next_call(blocks, helper, call)  # (a helper: the next call's number; else -1)
             if call < 0:
@@ -1110,14 +1176,14 @@ def env_blocks(blocks, block, reset, active, action, clock, data, helper):
         lo = ib * block
         hi = min(n, lo + block)
         if lo > 0:  # (block 0 uses them as they are)
-            data.scratch = shifted(scratch, lo)
-            data.expert_saved = shifted(saved, lo)
+            records.scratch = shifted(scratch, lo)
+            experts.expert_saved = shifted(saved, lo)
             moved = True
         elif moved:  # (a helper's claim that came after the next call had started)
-            data.scratch = scratch
-            data.expert_saved = saved
+            records.scratch = scratch
+            experts.expert_saved = saved
             moved = False
-        cfg, lanes, out, scr = data.config, data.lanes, data.outputs, data.scratch
+        cfg, lanes, out, scr = records.config, records.lanes, records.outputs, records.scratch
         clock_tick(clock, -1)
         # 1. resets, commands and the disturbance of the period
         any_reset = False
@@ -1128,22 +1194,22 @@ def env_blocks(blocks, block, reset, active, action, clock, data, helper):
                 any_reset = True
                 _reset_lane(cfg, lanes, out, b)
         if any_reset:  # (most steps reset no drone of the block)
-            _measure(data, reset, lo, hi)
+            _measure(records, reset, lo, hi)
         if cfg.residual:  # the expert's u that this call's commands start from, drone-major as handed out
             _expert_control(lanes, out, reset, False, lo, hi)
-        command_phase(data, action, reset, active, lo, hi)
+        command_phase(records, experts, action, reset, active, lo, hi)
         clock_tick(clock, 0)
-        _delay_and_apply(data, reset, active, lo, hi)
-        rate_phase(data, reset, active, lo, hi)
+        _delay_and_apply(records, reset, active, lo, hi)
+        rate_phase(records, experts, reset, active, lo, hi)
         for b in range(*lane_range(lo, hi)):
             scr.stepped[b] = _stepped(reset, active, b)
             if not scr.stepped[b]:
                 for j in range(6):
                     scr.command[j, b] = 0.0
-        _command_variation(data, lo, hi)
+        _command_variation(records, lo, hi)
         clock_tick(clock, 1)
         if cfg.disturbed:  # (without a disturbance, scr.disturbance holds the zeros it was made with)
-            _disturbances(data, scr.stepped, lo, hi)
+            _disturbances(records, scr.stepped, lo, hi)
         clock_tick(clock, 2)
         # 2. the plant, for the stepped drones (the others are put back), and what follows it
         n_state = lanes.x.shape[0]
@@ -1161,21 +1227,21 @@ def env_blocks(blocks, block, reset, active, action, clock, data, helper):
                 if not scr.stepped[b]:
                     lanes.x[j, b] = scr.last[j, b]
         clock_tick(clock, 3)
-        _after_plant(data, reset, active, lo, hi)
+        _after_plant(records, reset, active, lo, hi)
         clock_tick(clock, 4)
-        _measure(data, scr.stepped, lo, hi)
+        _measure(records, scr.stepped, lo, hi)
         if not cfg.residual:
             for b in range(*lane_range(lo, hi)):
                 if scr.stepped[b] and not scr.bad[b] and abs(lanes.tilt[b]) < SINGULAR_TOLERANCE:
                     scr.bad[b] = True
         clock_tick(clock, 5)
         # 3. the expert's next command on the new measurements
-        expert_phase(data, reset, active, lo, hi)
+        expert_phase(records, experts, reset, active, lo, hi)
         if cfg.residual and any_reset:  # a reset drone's is the one of its first instant
             _expert_control(lanes, out, reset, True, lo, hi)
         clock_tick(clock, 6)
         # 4. observation and flags
-        _observe(data, reset, active, lo, hi)
+        _observe(records, reset, active, lo, hi)
         clock_tick(clock, 7)
         block_done(blocks)
         ib = claim_block(blocks)
