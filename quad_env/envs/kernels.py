@@ -42,7 +42,7 @@ from controllers.activations import p2_scalar
 from controllers.cascade import lag_gain
 from controllers.kernels import REF_NEXT, ControlScratch, control_lanes
 from controllers.rates import SPEED_TAU, rate_loop_lane
-from quad_env._numba_cache import OVERLOAD_OPTIONS
+from quad_env._numba_cache import OVERLOAD_OPTIONS, implementation
 from quad_env.envs.core import (
     OBS_ATTITUDE,
     OBS_ERROR,
@@ -542,7 +542,7 @@ def _commands(data, action, reset, active, lo, hi):
 def _rotor_commands(data, action, reset, active, lo, hi):
     """Phase 1 on the rotor plant: the tracking env's rotor commands ``offset + scale a``
     (the plant clips them to [0, w_max]), or the residual env's residual virtual accelerations
-    ``residual_scale a`` (into ``out.residual``; :func:`rotor_expert_command` then runs the
+    ``residual_scale a`` (into ``out.residual``; :func:`_rotor_expert_commands` then runs the
     expert with them). The smoothness term counts the change of the normalised rotor command
     (tracking) or of the total virtual acceleration, expert plus residual (residual env)."""
     cfg, lanes, out, scr = data.config, data.lanes, data.outputs, data.scratch
@@ -971,13 +971,12 @@ def _rotor_expert_observe(data, experts, reset, active, lo, hi):
 
 
 @jit
-def _rotor_residual_commands(data, experts, action, reset, active, lo, hi):
-    """Phase 1 of the residual env on the rotor plant: the residual of ``action``
-    (:func:`_rotor_commands`), then the expert at the measurement of t_k with that residual,
-    ``out.residual``, added to its virtual accelerations; its rotor commands (and saturation
-    flag) are the command of the period. Drones that do not step keep their state. (With
+def _rotor_expert_commands(data, experts, reset, active, lo, hi):
+    """Phase 1 of the residual env on the rotor plant, after the residual of the action
+    (:func:`_rotor_commands`, into ``out.residual``): the expert at the measurement of t_k with
+    that residual added to its virtual accelerations; its rotor commands (and saturation flag)
+    are the command of the period. Drones that do not step keep their state. (With
     ``delay_compensation`` it acts on the predicted state, :func:`_expert_input`.)"""
-    _rotor_commands(data, action, reset, active, lo, hi)
     cp, pn, cfg, out, scr = experts.expert, data.nominal, data.config, data.outputs, data.scratch
     est, est_saved = experts.expert_state, experts.expert_saved
     X = _expert_input(data, lo, hi)
@@ -1019,9 +1018,9 @@ def expert_phase(data, experts, reset, active, lo, hi):
     run of :func:`_rotor_expert_observe` on the rotor plant)."""
 
 
-# The three phases below are overloads that pick, by the types of the records, the phase's
-# function and call it; that function is compiled on its own, for the records it takes (the
-# phases that do not use the expert for EnvRecords alone: once per plant, whatever the expert).
+# The phase overloads below pick, by the types of the records, the phase's function and compile
+# that function's own code as their implementation (quad_env._numba_cache.implementation); those
+# that do not use the expert take EnvRecords alone, so they compile once per plant.
 @overload(expert_phase, jit_options=OVERLOAD_OPTIONS)
 def _expert_phase(data, experts, reset, active, lo, hi):
     if getattr(_field(experts, "expert"), "instance_class", None) is NoExpert:
@@ -1029,48 +1028,59 @@ def _expert_phase(data, experts, reset, active, lo, hi):
     if _is_rotor_plant(_field(data, "lanes.plant")):
         def rotor_impl(data, experts, reset, active, lo, hi):
             _rotor_expert_observe(data, experts, reset, active, lo, hi)
-        return rotor_impl
+        return implementation(_rotor_expert_observe, rotor_impl)
 
     def impl(data, experts, reset, active, lo, hi):
         _expert_lanes(data, experts, reset, active, lo, hi)
-    return impl
+    return implementation(_expert_lanes, impl)
 
 
-def command_phase(data, experts, action, reset, active, lo, hi):
-    """Phase 1: the commands of the stepped drones (:func:`_commands` on model (5);
-    :func:`_rotor_commands` on the rotor plant, and the expert with the residual,
-    :func:`_rotor_residual_commands`)."""
+def command_phase(data, action, reset, active, lo, hi):
+    """Phase 1: the commands of the stepped drones (:func:`_commands` on model (5),
+    :func:`_rotor_commands` on the rotor plant; with an expert on the rotor plant,
+    :func:`expert_command_phase` follows)."""
 
 
 @overload(command_phase, jit_options=OVERLOAD_OPTIONS)
-def _command_phase(data, experts, action, reset, active, lo, hi):
+def _command_phase(data, action, reset, active, lo, hi):
     if not _is_rotor_plant(_field(data, "lanes.plant")):
-        def impl(data, experts, action, reset, active, lo, hi):
+        def impl(data, action, reset, active, lo, hi):
             _commands(data, action, reset, active, lo, hi)
-        return impl
-    if getattr(_field(experts, "expert"), "instance_class", None) is NoExpert:
-        def tracking_impl(data, experts, action, reset, active, lo, hi):
-            _rotor_commands(data, action, reset, active, lo, hi)
-        return tracking_impl
+        return implementation(_commands, impl)
 
-    def residual_impl(data, experts, action, reset, active, lo, hi):
-        _rotor_residual_commands(data, experts, action, reset, active, lo, hi)
-    return residual_impl
+    def rotor_impl(data, action, reset, active, lo, hi):
+        _rotor_commands(data, action, reset, active, lo, hi)
+    return implementation(_rotor_commands, rotor_impl)
 
 
-def rate_phase(data, experts, reset, active, lo, hi):
+def expert_command_phase(data, experts, reset, active, lo, hi):
+    """Phase 1, after :func:`command_phase`: the expert with the residual on the rotor plant
+    (:func:`_rotor_expert_commands`; nothing on model (5) or without an expert)."""
+
+
+@overload(expert_command_phase, jit_options=OVERLOAD_OPTIONS)
+def _expert_command_phase(data, experts, reset, active, lo, hi):
+    if not _is_rotor_plant(_field(data, "lanes.plant")) or \
+            getattr(_field(experts, "expert"), "instance_class", None) is NoExpert:
+        return lambda data, experts, reset, active, lo, hi: None
+
+    def impl(data, experts, reset, active, lo, hi):
+        _rotor_expert_commands(data, experts, reset, active, lo, hi)
+    return implementation(_rotor_expert_commands, impl)
+
+
+def rate_phase(data, reset, active, lo, hi):
     """Phase 1, after the delay: the rate loop of :func:`_rate_loop` where the tracking env on
     the rotor plant takes thrust and body rates (nothing on model (5) or with an expert)."""
 
 
 @overload(rate_phase, jit_options=OVERLOAD_OPTIONS)
-def _rate_phase(data, experts, reset, active, lo, hi):
-    if not _is_rotor_plant(_field(data, "lanes.plant")) or \
-            getattr(_field(experts, "expert"), "instance_class", None) is not NoExpert:
-        return lambda data, experts, reset, active, lo, hi: None
+def _rate_phase(data, reset, active, lo, hi):
+    if not _is_rotor_plant(_field(data, "lanes.plant")):
+        return lambda data, reset, active, lo, hi: None
 
-    def impl(data, experts, reset, active, lo, hi):
-        if data.config.thrust_rates:
+    def impl(data, reset, active, lo, hi):
+        if data.config.thrust_rates and not data.config.residual:  # (the residual env: an expert)
             _rate_loop(data, reset, active, lo, hi)
     return impl
 
@@ -1144,11 +1154,12 @@ def env_blocks(blocks, block, reset, active, action, clock, data, helper):
     records' type does not depend on the expert, so the phases that take them alone compile
     once per plant; an environment with another expert or discretisation compiles its expert's
     phase and this loop only. On the Zen 1 machine of 2026-12-24, from an empty cache in one
-    process (the default residual env, then CNTSMC, FTRZNN implicit, the tracking env): the
-    later three compiled and took their first step in 43.7, 37.0 and 18.5 s, against 84.9,
-    78.7 and 58.4 s with one record for all (the first, 161.8 s against 142.5 s).
-    (The three phase overloads below are not inlined by numba, ``inline="always"``: so inlined,
-    the block loop's own loops after them did not run, a numba fault not looked into further.)
+    process (the default residual env, then CNTSMC, FTRZNN implicit, the tracking env, each made,
+    reset and stepped once): the later three took 34.8, 38.6 and 20.0 s, against 63.3, 65.2 and
+    52.3 s with one record for all (the first, 131.3 s against 141.4 s; the two runs one after
+    the other on an otherwise idle machine).
+    (The phase overloads are not inlined by numba, ``inline="always"``: tried so, the block
+    loop's own loops after them did not run, a fault of numba's inlining not looked into further.)
 
     The phases are called from the block loop itself, not from a function per block: numba
     optimises and emits the machine code of every compiled function over everything it calls,
@@ -1197,10 +1208,11 @@ def env_blocks(blocks, block, reset, active, action, clock, data, helper):
             _measure(records, reset, lo, hi)
         if cfg.residual:  # the expert's u that this call's commands start from, drone-major as handed out
             _expert_control(lanes, out, reset, False, lo, hi)
-        command_phase(records, experts, action, reset, active, lo, hi)
+        command_phase(records, action, reset, active, lo, hi)
+        expert_command_phase(records, experts, reset, active, lo, hi)
         clock_tick(clock, 0)
         _delay_and_apply(records, reset, active, lo, hi)
-        rate_phase(records, experts, reset, active, lo, hi)
+        rate_phase(records, reset, active, lo, hi)
         for b in range(*lane_range(lo, hi)):
             scr.stepped[b] = _stepped(reset, active, b)
             if not scr.stepped[b]:
