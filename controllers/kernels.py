@@ -65,7 +65,7 @@ def control_lanes(cp, pn, X, ref, st, dt, U, S, singular, terms, lo, hi):
 
 
 # (Not inline="always": numba's IR inlining of this dispatch into the environments' expert
-# phases, whose records are read from an EnvData structref, dropped the stores of the loops
+# phases, whose records are read from structrefs (EnvRecords, ExpertRecords), dropped the stores of the loops
 # after it: the residual env's expert never wrote its command. A plain overload is a small
 # function that LLVM inlines.)
 @overload(control_lanes, jit_options=OVERLOAD_OPTIONS)

@@ -1159,7 +1159,8 @@ def env_blocks(blocks, block, reset, active, action, clock, data, helper):
     52.3 s with one record for all (the first, 131.3 s against 141.4 s; the two runs one after
     the other on an otherwise idle machine).
     (The phase overloads are not inlined by numba, ``inline="always"``: tried so, the block
-    loop's own loops after them did not run, a fault of numba's inlining not looked into further.)
+    loop's own loops after them did not run, as numba's IR inlining of
+    :func:`controllers.kernels.control_lanes` once dropped the stores of the loops after it.)
 
     The phases are called from the block loop itself, not from a function per block: numba
     optimises and emits the machine code of every compiled function over everything it calls,
