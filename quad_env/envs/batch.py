@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import statistics
 import time
+from typing import NamedTuple
 
 import numpy as np
 from numba.core import event
@@ -70,6 +71,15 @@ PARALLEL_BLOCKS = 8
 def faster_plan(trials: dict) -> str:
     """The plan (:data:`PLANS`) of the smaller median time in ``trials`` (plan: call times)."""
     return min(PLANS, key=lambda name: (statistics.median(trials[name]), name))
+
+
+class ThreadData(NamedTuple):
+    """One thread's kernel data (:meth:`DroneBatch.thread_data`) and the records it borrows."""
+
+    data: kernels.EnvData        #: what env_blocks takes
+    records: kernels.EnvRecords  #: data.records, the records the phases take
+    scratch: kernels.EnvScratch  #: the thread's block-wide scratch lanes
+    saved: tuple                 #: the thread's block-wide saved expert state
 
 
 class DroneBatch:
@@ -185,18 +195,18 @@ class DroneBatch:
             records = kernels.make_env_records(self.config, self.nominal, self.lanes, self.outputs, scratch)
             experts = kernels.make_expert_records(self.expert_record, self.expert_state, saved)
             data = kernels.make_env_data(records, experts)
-            self._thread_data.append((data, scratch, saved, records))
-        return [entry[0] for entry in self._thread_data[:threads]]
+            self._thread_data.append(ThreadData(data, records, scratch, saved))
+        return [entry.data for entry in self._thread_data[:threads]]
 
     @property
     def records(self) -> kernels.EnvRecords:
         """The first thread's :class:`kernels.EnvRecords` (the records the phases take)."""
-        return self._thread_data[0][3]
+        return self._thread_data[0].records
 
     @property
     def scratch(self) -> kernels.EnvScratch:
         """The first thread's scratch lanes (block-wide; :meth:`thread_data`)."""
-        return self._thread_data[0][1]
+        return self._thread_data[0].scratch
 
     # ----------------------------------------------------------------------------------
     def draw(self, rng: np.random.Generator) -> Episode:
@@ -391,9 +401,9 @@ class DroneBatch:
         make = (lambda a: a.copy()) if copy else self._empty
         self.outputs = outputs = kernels.EnvOutputs(*(make(a) for a in self.outputs))
         if self._set_outputs is None:  # (the dispatcher's typing of the ten arrays took about 9 us per call)
-            self._set_outputs = compiled_entry(kernels.set_outputs, self._thread_data[0][3], outputs)
+            self._set_outputs = compiled_entry(kernels.set_outputs, self._thread_data[0].records, outputs)
         for entry in self._thread_data:
-            self._set_outputs(entry[3], outputs)
+            self._set_outputs(entry.records, outputs)
 
     _empty = staticmethod(np.empty_like)  # (tests fill the new arrays instead, to see that a call writes them)
 
