@@ -577,21 +577,27 @@ def test_a_single_environment_and_a_batch_of_one_thread_run_serially():
         numba.set_num_threads(before)
 
 
-def test_a_strided_reset_mask_resets_as_its_contiguous_copy():
-    """The serial plan calls the kernel compiled for C-contiguous arrays; a caller's strided mask
-    goes through the dispatcher instead, with the same result."""
+@pytest.mark.parametrize("plan", ["serial", "parallel"])
+def test_a_strided_reset_mask_resets_as_its_contiguous_copy(plan):
+    """A caller's strided mask is copied into a C-contiguous one before the kernel runs: the
+    same result as its contiguous copy, and no kernel compiled for the strided layout (which
+    would cost a compile of a minute or more)."""
+    from quad_env.envs.kernels import env_blocks
+
     outs = []
     for strided in (False, True):
-        vec = QuadTrackingResidualVectorEnv(6, autoreset_mode="Disabled")
-        vec.batch.plan = "serial"
+        vec = QuadTrackingResidualVectorEnv(12, autoreset_mode="Disabled")  # (more than 8: two blocks)
+        vec.batch.plan = plan
         vec.reset(seed=1)
         for _ in range(3):
-            vec.step(np.full((6, 6), 0.2))
-        wide = np.zeros(12, dtype=np.bool_)
+            vec.step(np.full((12, 6), 0.2))
+        wide = np.zeros(24, dtype=np.bool_)
         wide[[0, 6]] = True  # drones 0 and 3 of wide[::2]
         mask = wide[::2] if strided else wide[::2].copy()
         assert mask.flags.c_contiguous is not strided
+        compiled = len(env_blocks.overloads)
         obs, _ = vec.reset(seed=9, options={"reset_mask": mask})
+        assert len(env_blocks.overloads) == compiled
         outs.append((obs, vec.batch.x.copy()))
     np.testing.assert_array_equal(outs[0][0], outs[1][0])
     np.testing.assert_array_equal(outs[0][1], outs[1][1])

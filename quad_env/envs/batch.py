@@ -241,12 +241,15 @@ class DroneBatch:
         ``action`` (N, 6) float64 (the kernel clips it to [-1, 1]); the others are left as they are.
 
         ``reset`` and ``active`` are (N,) bool arrays, ``action`` an (N, 6) float64 array (the
-        environments' own buffers). The call runs by :attr:`plan`; serially, a call with
-        C-contiguous arrays goes straight to the kernel compiled for those types
-        (:meth:`_serial_kernel`)."""
+        environments' own buffers). The call runs by :attr:`plan`, always through the kernel
+        compiled for C-contiguous arrays (:meth:`_serial_kernel`): a caller's strided array is
+        copied first, so that it costs a copy of N entries, not a compile of the kernel for
+        its layout (a minute or more on a 2-core machine)."""
         reset = self._none if reset is None else reset
         active = self._none if active is None else active
         action = self._no_action if action is None else action
+        if not (reset.flags.c_contiguous and active.flags.c_contiguous and action.flags.c_contiguous):
+            reset, active, action = (np.ascontiguousarray(a) for a in (reset, active, action))
         threads = thread_count() if self.parallel and self.n > 8 else 1  # (n <= 8: one parallel block)
         plan = self._plan if threads > 1 else "serial"
         if plan is None and self.n_blocks >= PARALLEL_BLOCKS:
@@ -284,16 +287,11 @@ class DroneBatch:
                 np.copyto(self.actions, action)
             served()
         else:
-            # the compiled entry point is for C-contiguous arrays; a caller's strided mask goes
-            # through the dispatcher, which types it
-            kernel = kernels.env_blocks
-            if reset.flags.c_contiguous and active.flags.c_contiguous and action.flags.c_contiguous:
-                if self._serial is None:
-                    self._serial = self._serial_kernel(reset, active, action)
-                kernel = self._serial
+            if self._serial is None:
+                self._serial = self._serial_kernel(reset, active, action)
             blocks = self._blocks
             blocks[0] = 0  # (the counter the one thread claims its blocks from)
-            kernel(blocks, self.block, reset, active, action, None, self.data, 0)
+            self._serial(blocks, self.block, reset, active, action, None, self.data, 0)
 
     def _served_blocks(self, threads: int) -> ServedBlocks:
         """The parallel plan's calls on ``threads`` threads (:class:`quad_env.parallel.ServedBlocks`):
