@@ -31,7 +31,7 @@ import numpy as np
 from numba.extending import overload
 
 from quad_env._numba_cache import OVERLOAD_OPTIONS, implementation
-from quad_env.lanes import lane_range
+from quad_env.lanes import borrowed, lane_range
 from quad_env.model import SINGULAR_TOLERANCE, drift_lane, input_gain_lane
 from quad_env.vecmath import cos_product_lanes
 
@@ -178,5 +178,8 @@ def nominal_terms(pn, X, omega_bar, terms, singular, with_gain, lo, hi):
 
 @numba.njit(cache=True, error_model="numpy")
 def control_all(cp, pn, X, ref, st, dt, U, S, singular, terms):
-    """:func:`control_lanes` for every drone of the batch (``Controller.__call__``)."""
-    control_lanes(cp, pn, X, ref, st, dt, U, S, singular, terms, 0, X.shape[1])
+    """:func:`control_lanes` for every drone of the batch (``Controller.__call__``), on borrowed
+    arrays (:func:`quad_env.lanes.borrowed`) as the closed loop and the environments call it,
+    so that all three use one compiled law."""
+    control_lanes(cp, pn, borrowed(X), borrowed(ref), borrowed(st), dt, borrowed(U), borrowed(S), borrowed(singular),
+                  borrowed(terms), 0, X.shape[1])

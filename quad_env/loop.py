@@ -31,7 +31,7 @@ import numba
 import numpy as np
 
 from controllers.kernels import REF_NEXT, REF_ROWS, ControlScratch, control_lanes, model_terms
-from quad_env.lanes import lane_range
+from quad_env.lanes import borrowed, lane_range
 from quad_env.parallel import claim_block
 from quad_env.plant import PlantSpec, RK4Work, SharedDisturbance, advance, rk4_work
 
@@ -139,7 +139,10 @@ def control_step(cp, pn, X, ref_row, ref_next, cst, dt, buf, k, lo, hi):
         value = ref_next[r]
         for b in range(*lane_range(lo, hi)):
             buf.reference[REF_NEXT + r, b] = value
-    control_lanes(cp, pn, X, buf.reference, cst, dt, buf.command, buf.sliding, buf.singular, buf.terms, lo, hi)
+    # (borrowed, as the environments' records are: the law is compiled once for both, not once
+    # for plain and once for borrowed arrays; quad_env.lanes.borrowed)
+    control_lanes(cp, pn, borrowed(X), borrowed(buf.reference), borrowed(cst), dt, borrowed(buf.command),
+                  borrowed(buf.sliding), borrowed(buf.singular), borrowed(buf.terms), lo, hi)
     for b in range(*lane_range(lo, hi)):
         if buf.singular[b] and not buf.stopped[b]:
             buf.stopped[b] = True

@@ -134,14 +134,19 @@ def _validate_positive(name: str, value) -> float:
 
 
 def disturbance_table(disturbance, n_steps: int, dt: float, substeps: int) -> np.ndarray:
-    """delta at the RK4 stage times t_k + q h + {0, h/2, h}: shape (n_steps, substeps, 3, 6)."""
+    """delta at the RK4 stage times t_k + q h + {0, h/2, h}: shape (n_steps, substeps, 3, 6).
+
+    Always a new, writable, C-contiguous array, whatever the disturbance returns (a broadcast
+    view of a constant, which is read-only, or a full array): the closed loop is compiled for
+    the table's numba type, read-only or not, so one type means one compiled loop per
+    controller for every disturbance."""
     h = dt / substeps
     k = np.arange(n_steps)[:, None, None]
     q = np.arange(substeps)[None, :, None]
     stage = np.array([0.0, 0.5, 1.0])[None, None, :]
     times = k * dt + (q + stage) * h
     values = np.asarray(disturbance.values(times), dtype=np.float64)
-    values = np.ascontiguousarray(np.broadcast_to(values, times.shape + (6,)))
+    values = np.array(np.broadcast_to(values, times.shape + (6,)), dtype=np.float64, order="C", copy=True)
     if not np.all(np.isfinite(values)):
         raise ValueError("the disturbance is not finite on the simulated time grid")
     return values

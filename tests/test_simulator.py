@@ -43,6 +43,26 @@ def test_a_drone_does_not_depend_on_its_block_or_thread(monkeypatch, controller,
             assert np.array_equal(getattr(runs[0], field), getattr(other, field)), field
 
 
+@pytest.mark.parametrize("disturbance", [0.0, "sine", "hybrid", "5+6*sin(6*pi*t+1)", "[1, 0, 0, 0, 0, sin(t)]"])
+def test_every_disturbance_gives_a_writable_table_of_one_numba_type(disturbance):
+    """The closed loop is compiled for the disturbance table's numba type (read-only or not):
+    a constant's broadcast view is read-only, a function of t gives a full array; the table is
+    a new writable array for both, so a controller's closed loop compiles once for every
+    disturbance (a second compile costs 20 s or more on a 2-core machine)."""
+    import numba
+
+    from quad_env.disturbances import make_disturbance
+    from quad_env.loop import closed_loop
+
+    table = simulator.disturbance_table(make_disturbance(disturbance), 50, 1e-3, 2)
+    assert table.flags.writeable and table.flags.c_contiguous and table.shape == (50, 2, 3, 6)
+    assert numba.typeof(table) == numba.typeof(np.zeros((1, 1, 3, 6)))
+    simulator.simulate(ARPTNSMC(), "butterfly", 0.0, duration=0.01)
+    compiled = len(closed_loop.overloads)
+    simulator.simulate(ARPTNSMC(), "butterfly", disturbance, duration=0.01)
+    assert len(closed_loop.overloads) == compiled
+
+
 def test_batch_equals_single_runs():
     x0 = _initial_states(5, seed=3)
     batch = simulator.simulate(ARPTNSMC(), "lissajous", 3.0, x0=x0, duration=0.5)

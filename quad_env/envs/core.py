@@ -714,9 +714,7 @@ def build_config(params: EnvParams) -> EnvConfig:
         thrust_rates=params.action_type == "thrust-rates",
         rate_gain=float(params.rate_gain), residual_filter=float(params.residual_filter),
         shared_plant=shared_plant, plant=plant, ref_tables=ref_tables,
-        # a writable copy always: the shared table of quad_env.simulator is read-only, the random
-        # family's dummy is not, and numba would compile the kernels once for each
-        dist_table=np.array(dist_tab, dtype=np.float64, order="C", copy=True))
+        dist_table=dist_tab)  # (writable either way, as disturbance_table makes it: one numba type)
 
 
 def _shared_plant_record(params: EnvParams) -> tuple:

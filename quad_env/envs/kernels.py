@@ -1153,11 +1153,7 @@ def env_blocks(blocks, block, reset, active, action, clock, data, helper):
     values) whatever the phase reads, which made up a third of a single drone's step. The
     records' type does not depend on the expert, so the phases that take them alone compile
     once per plant; an environment with another expert or discretisation compiles its expert's
-    phase and this loop only. On the Zen 1 machine of 2026-12-24, from an empty cache in one
-    process (the default residual env, then CNTSMC, FTRZNN implicit, the tracking env, each made,
-    reset and stepped once): the later three took 34.8, 38.6 and 20.0 s, against 63.3, 65.2 and
-    52.3 s with one record for all (the first, 131.3 s against 141.4 s; the two runs one after
-    the other on an otherwise idle machine).
+    phase and this loop only (what that saves: docs/PERFORMANCE.md, "Compiling").
     (The phase overloads are not inlined by numba, ``inline="always"``: tried so, the block
     loop's own loops after them did not run, as numba's IR inlining of
     :func:`controllers.kernels.control_lanes` once dropped the stores of the loops after it.)

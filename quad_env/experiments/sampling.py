@@ -178,8 +178,9 @@ def adaptive_run(controller, reference="butterfly", disturbance=None, x0=None, *
                 buf.code[running_before & (buf.code == 0)] = 1
                 break
             shortest = min(shortest, h)
-            dk = np.ascontiguousarray(np.asarray(dist.values(np.array([t, t + 0.5 * h, t + h])))
-                                      .reshape(1, 1, 3, 6))
+            # (a new, writable array whatever the disturbance returns: one numba type for plant_step)
+            dk = np.array(np.broadcast_to(dist.values(np.array([t, t + 0.5 * h, t + h])), (3, 6)),
+                          dtype=np.float64).reshape(1, 1, 3, 6)
             control_step(cp, pn, X, r, r, cst, h, buf, k, 0, n)  # the explicit law reads no next-sample rows
             if first:
                 live = ~buf.stopped
