@@ -33,8 +33,9 @@ from quad_env.plant import rk4_work
 from quad_env.rotors import ROTOR_PLANT, RotorParams, inverse_tau
 
 #: What a process says (once, on stderr) when an environment's kernels start compiling.
-COMPILE_NOTICE = ("quad_env: compiling the environment's kernels for this configuration (one to two "
-                  "minutes on a 2-core machine; cached for later runs) ...")
+COMPILE_NOTICE = ("quad_env: compiling the environment's kernels for this configuration (up to about "
+                  "three minutes on a 2-core machine, less once another environment has compiled; "
+                  "cached for later runs) ...")
 
 
 #: numba's compile event (a cache miss) for a function of ``quad_env.envs``: a configuration the
