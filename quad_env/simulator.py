@@ -136,10 +136,10 @@ def _validate_positive(name: str, value) -> float:
 def disturbance_table(disturbance, n_steps: int, dt: float, substeps: int) -> np.ndarray:
     """delta at the RK4 stage times t_k + q h + {0, h/2, h}: shape (n_steps, substeps, 3, 6).
 
-    Always a new, writable, C-contiguous array, whatever the disturbance returns (a broadcast
-    view of a constant, which is read-only, or a full array): the closed loop is compiled for
-    the table's numba type, read-only or not, so one type means one compiled loop per
-    controller for every disturbance."""
+    Always a new, writable, C-contiguous array, whatever shape the disturbance returns (values
+    at every time, whose broadcast view is read-only, or one row to broadcast, which a copy
+    makes writable): the closed loop is compiled for the table's numba type, read-only or not,
+    so one type means one compiled loop per controller for every disturbance."""
     h = dt / substeps
     k = np.arange(n_steps)[:, None, None]
     q = np.arange(substeps)[None, :, None]

@@ -46,9 +46,9 @@ def test_a_drone_does_not_depend_on_its_block_or_thread(monkeypatch, controller,
 @pytest.mark.parametrize("disturbance", [0.0, "sine", "hybrid", "5+6*sin(6*pi*t+1)", "[1, 0, 0, 0, 0, sin(t)]"])
 def test_every_disturbance_gives_a_writable_table_of_one_numba_type(disturbance):
     """The closed loop is compiled for the disturbance table's numba type (read-only or not):
-    a constant's broadcast view is read-only, a function of t gives a full array; the table is
-    a new writable array for both, so a controller's closed loop compiles once for every
-    disturbance (a second compile costs 20 s or more on a 2-core machine)."""
+    a broadcast view of values at every time is read-only, a copy of a broadcast row is not; the
+    table is a new writable array for both, so a controller's closed loop compiles once for
+    every disturbance (a second compile costs 20 s or more on a 2-core machine)."""
     import numba
 
     from quad_env.disturbances import make_disturbance

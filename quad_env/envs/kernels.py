@@ -1019,8 +1019,9 @@ def expert_phase(data, experts, reset, active, lo, hi):
 
 
 # The phase overloads below pick, by the types of the records, the phase's function and compile
-# that function's own code as their implementation (quad_env._numba_cache.implementation); those
-# that do not use the expert take EnvRecords alone, so they compile once per plant.
+# that function's own code as their implementation (quad_env._numba_cache.implementation; the
+# rate phase keeps its small wrapper, which reads run-time flags of the config); those that do
+# not use the expert take EnvRecords alone, so they compile once per plant.
 @overload(expert_phase, jit_options=OVERLOAD_OPTIONS)
 def _expert_phase(data, experts, reset, active, lo, hi):
     if getattr(_field(experts, "expert"), "instance_class", None) is NoExpert:
