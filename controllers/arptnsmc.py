@@ -343,11 +343,13 @@ def implicit_arptnsmc_channels(cp, pn, X, ref, st, dt, U, S, singular, terms, lo
     """The implicit discretisation of (17)-(18) for drones lo..hi (:mod:`controllers.implicit`).
 
     Passes over the drones per channel, each a simple loop that vectorises (one pass holding
-    all the solves would spill): s_k, v_k and the gains (D4); the v-step (D5); the s-step
-    (D6)-(D7) and the right-hand side of (D9); the held input (D9)-(D10). A pass whose lanes
-    all sit in the dead zone of their solve (|c| <= h varrho: the solution is exactly 0, as on
-    the surface in steady state), or inside the band of p2, is replaced by its closed form
-    for the whole block: the same numbers, without the iterations.
+    all the solves would spill): s_k and v_k, p1's parts of each and the gains (D4), by the
+    passes of :func:`arptnsmc_channels` with their block-wise cheaper paths (the same numbers);
+    the v-step (D5); the s-step (D6)-(D7) and the right-hand side of (D9); the held input
+    (D9)-(D10). A pass whose lanes all sit in the dead zone of their solve (|c| <= h varrho:
+    the solution is exactly 0, as on the surface in steady state), or inside the band of p2,
+    is replaced by its closed form for the whole block: the same numbers, without the
+    iterations.
     ``ref`` rows REF_NEXT.. hold Gamma_d and Gamma_d' at the next sample.
 
     A channel kernel (:func:`controllers.kernels.register_channels`): channels j0 <= j < j1,
@@ -360,26 +362,29 @@ def implicit_arptnsmc_channels(cp, pn, X, ref, st, dt, U, S, singular, terms, lo
     c2 = p2_step_constants(0.5 * h, act)
     nominal_terms(pn, X, st.omega_bar, terms, singular, False, lo, hi)
     work = terms.work  # rows: 0 s_k then the s-step's argument, 1 v_k then v*, 2 varrho_s then rhs, 3 varrho_v then E0
+    stage = terms.stage  # the explicit law's passes: s, v and p1's parts, then the rates of chi_2
     m = pn.mass
     for j in range(j0, j1):
-        active = 0
+        _surface_pass(X, ref, st.integral, stage, act, j, lo, hi)  # (15), (22)
+        _p1_parts_pass(stage, _S, _P1_S, _RHO_S, act, lo, hi)
+        _p1_parts_pass(stage, _V, _P1_V, _RHO_V, act, lo, hi)
         for b in range(*lane_range(lo, hi)):
-            e = X[j, b] - ref[j, b]
-            de = X[6 + j, b] - ref[6 + j, b]
-            p2e, _ = p2_with_slope(e, act)
-            s = de + p2e                                   # (15)
-            v = s + st.integral[j, b]                      # (22)
-            a_s, r_s, sign_s = p1_parts(s, act)
-            a_v, r_v, sign_v = p1_parts(v, act)
-            p1s0 = p1_from_parts(a_s, r_s, sign_s, 0.0)
-            p1v0 = p1_from_parts(a_v, r_v, sign_v, 0.0)
-            gain_v = adaptive_gain(cp.gain, v, -p1v0)      # (D4)
+            s = stage[_S, b]
+            v = stage[_V, b]
+            p1s0 = p1_from_parts(stage[_P1_S, b], stage[_RHO_S, b], sign(s), 0.0)
+            p1v0 = p1_from_parts(stage[_P1_V, b], stage[_RHO_V, b], sign(v), 0.0)
+            stage[_RATE_S, b] = -p1v0 - p1s0  # the designed flow's s' and v' (D4)
+            stage[_RATE_V, b] = -p1v0
             work[0, j, b] = s
             work[1, j, b] = v
-            work[2, j, b] = adaptive_gain(cp.gain, s, -p1v0 - p1s0)
-            work[3, j, b] = gain_v
             S[j, b] = s
-            active += 1 if abs(v) - h * gain_v > 0.0 else 0
+        for b in range(*lane_range(lo, hi)):
+            work[2, j, b] = adaptive_gain(cp.gain, stage[_S, b], stage[_RATE_S, b])  # (D4)
+        active = 0
+        for b in range(*lane_range(lo, hi)):
+            gain_v = adaptive_gain(cp.gain, stage[_V, b], stage[_RATE_V, b])
+            work[3, j, b] = gain_v
+            active += 1 if abs(stage[_V, b]) - h * gain_v > 0.0 else 0
         # (D5) v* = J(v_k), then the argument s_k - (v_k - v*) of (D6)
         if active > 0:
             p1_resolve_lanes(work[1, j], work[3, j], work[1, j], terms.solve, terms.index, c1, act, lo, hi)

@@ -44,8 +44,11 @@ from numba.core import event
 #: LLVM command-line options set before the kernels compile (module docstring).
 LLVM_OPTIONS = ("-inline-threshold=3000",)
 
-#: Rough wall time of the first ``quadtrack compare`` on an empty cache, for the notice.
-EXPECTED_COMPILE_SECONDS = 20
+#: Rough wall time of the first ``quadtrack compare`` on an empty cache, for the notice: the
+#: README's ``quadtrack compare --trajectory butterfly --disturbance 0 --out butterfly.png`` took
+#: 52.7 s with ``NUMBA_CACHE_DIR`` an empty directory on the 2-core Zen 1 machine of
+#: docs/PERFORMANCE.md (2026-12-24; the notice said 20 s before).
+EXPECTED_COMPILE_SECONDS = 60
 
 PACKAGES = ("quad_env", "controllers")
 #: A module that contains one of these defines compiled code.

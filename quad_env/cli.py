@@ -90,8 +90,9 @@ def _first_run_notice() -> None:
         return
     from numba.core import event
 
-    message = ("quadtrack: first run after installation: compiling the numerical kernels (about "
-               f"{_numba_cache.EXPECTED_COMPILE_SECONDS} s once; they are cached for later runs) ...")
+    message = ("quadtrack: first run after installation: compiling the numerical kernels (up to about "
+               f"{_numba_cache.EXPECTED_COMPILE_SECONDS} s on a 2-core machine, once; they are cached for later "
+               "runs) ...")
     _NOTICE["registered"] = True
     event.register("numba:compile", _numba_cache.CompileNotice(message))
 

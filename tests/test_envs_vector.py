@@ -603,6 +603,38 @@ def test_a_strided_reset_mask_resets_as_its_contiguous_copy(plan):
     np.testing.assert_array_equal(outs[0][1], outs[1][1])
 
 
+@pytest.mark.parametrize("plan", ["serial", "parallel"])
+def test_the_batch_takes_float32_actions_and_integer_masks_as_their_float64_and_bool_copies(plan):
+    """DroneBatch.run converts actions and masks of another type as it copies strided ones (the
+    serial plan handed them to numba, which refused float32 actions with "can't unbox array",
+    and the parallel plan's copy refused 0/1 int8 masks), compiles no kernel for them, and
+    refuses arrays of another shape with a ValueError (the kernel does not check its bounds)."""
+    from quad_env.envs.kernels import env_blocks
+
+    states = []
+    for converted in (False, True):
+        vec = QuadTrackingResidualVectorEnv(12, autoreset_mode="Disabled")  # (more than 8: two blocks)
+        batch = vec.batch
+        batch.plan = plan
+        vec.reset(seed=2)
+        action = np.linspace(-0.5, 0.5, 72).reshape(12, 6)
+        active = np.ones(12, dtype=np.bool_)
+        active[[1, 7]] = False
+        compiled = len(env_blocks.overloads)
+        for _ in range(3):
+            if converted:
+                batch.run(active=active.astype(np.int8), action=action.astype(np.float32))
+            else:
+                batch.run(active=active, action=action.astype(np.float32).astype(np.float64))
+        assert len(env_blocks.overloads) == compiled
+        states.append(batch.x.copy())
+    np.testing.assert_array_equal(states[0], states[1])
+    with pytest.raises(ValueError, match="actions of shape"):
+        batch.run(active=active, action=np.zeros((12, 4)))
+    with pytest.raises(ValueError, match="masks of shape"):
+        batch.run(reset=np.ones(11, dtype=np.bool_))
+
+
 def test_the_disturbance_phase_runs_exactly_where_a_disturbance_acts():
     for kwargs, disturbed in (({}, False), (dict(disturbance="none"), False), (dict(disturbance="hybrid"), True),
                               (dict(disturbance="random-hybrid"), True), (dict(preset="residual-benchmark"), True)):

@@ -83,6 +83,11 @@ class ThreadData(NamedTuple):
     saved: tuple                 #: the thread's block-wide saved expert state
 
 
+def _kernel_array(a, dtype) -> bool:
+    """Whether ``a`` is an array the environment kernel takes as it is: C-contiguous, of ``dtype``."""
+    return isinstance(a, np.ndarray) and a.dtype == dtype and a.flags.c_contiguous
+
+
 class DroneBatch:
     """The drones of one environment configuration (module docstring)."""
 
@@ -243,14 +248,23 @@ class DroneBatch:
 
         ``reset`` and ``active`` are (N,) bool arrays, ``action`` an (N, 6) float64 array (the
         environments' own buffers). The call runs by :attr:`plan`, always through the kernel
-        compiled for C-contiguous arrays (:meth:`_serial_kernel`): a caller's strided array is
-        copied first, so that it costs a copy of N entries, not a compile of the kernel for
-        its layout (a minute or more on a 2-core machine)."""
+        compiled for C-contiguous arrays of those types (:meth:`_serial_kernel`): a caller's
+        strided array, or one of another type (float32 actions, 0/1 masks), is copied into one
+        first, so that it costs a copy of N entries, not a compile of the kernel for its layout
+        (a minute or more on a 2-core machine), and each plan takes what the other takes. An
+        array of another shape is refused (ValueError): the kernel does not check its bounds."""
         reset = self._none if reset is None else reset
         active = self._none if active is None else active
         action = self._no_action if action is None else action
-        if not (reset.flags.c_contiguous and active.flags.c_contiguous and action.flags.c_contiguous):
-            reset, active, action = (np.ascontiguousarray(a) for a in (reset, active, action))
+        if not (_kernel_array(reset, np.bool_) and _kernel_array(active, np.bool_)
+                and _kernel_array(action, np.float64)):
+            reset, active = (np.ascontiguousarray(a, dtype=np.bool_) for a in (reset, active))
+            action = np.ascontiguousarray(action, dtype=np.float64)
+        if reset.shape != self._all.shape or active.shape != self._all.shape:
+            raise ValueError(f"DroneBatch.run takes masks of shape {self._all.shape}, "
+                             f"got {reset.shape} and {active.shape}")
+        if action.shape != self.actions.shape:
+            raise ValueError(f"DroneBatch.run takes actions of shape {self.actions.shape}, got {action.shape}")
         threads = thread_count() if self.parallel and self.n > 8 else 1  # (n <= 8: one parallel block)
         plan = self._plan if threads > 1 else "serial"
         if plan is None and self.n_blocks >= PARALLEL_BLOCKS:
