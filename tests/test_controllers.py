@@ -198,20 +198,24 @@ def test_paper_defaults():
     assert (f.eta4, f.k5, f.k6, f.k7, f.k8, f.beta) == (1.0, 1.0, 0.5, 1.0, 1.0, 0.2)
 
 
+@pytest.mark.parametrize("discretization", ["explicit", "implicit"])
 @pytest.mark.parametrize("name", ["arptnsmc", "arptnsmc-const"])
-def test_block_fast_paths_give_the_numbers_of_the_general_path(name):
-    """The explicit ARPTNSMC takes cheaper paths for a whole block whose errors all lie in p2's
-    band (p2_in_band), whose s and v all lie below SMALL_XI (p1_parts_small) and whose angles
-    all lie within SMALL_ANGLE (fast_cos_small). Drones near the reference, flown one by one,
-    take them; batched with one far-off drone, the same drones take the general paths. Both
-    must give the same bits."""
+def test_block_fast_paths_give_the_numbers_of_the_general_path(name, discretization):
+    """The ARPTNSMC takes cheaper paths for a whole block whose errors all lie in p2's band
+    (p2_in_band), whose s and v all lie below SMALL_XI (p1_parts_small) and whose angles all
+    lie within SMALL_ANGLE (fast_cos_small); the implicit law in the passes it shares with the
+    explicit one (s, v and p1's parts before its solves). Drones near the reference, flown one
+    by one, take them; batched with one far-off drone, the same drones take the general paths.
+    Both must give the same bits. (The implicit law reads p1's parts through the fuzzy gain
+    only: with the constant gain its case checks the band and the angles alone; a relative
+    change of 1e-6 in p1_parts_small's rho term fails the fuzzy cases of both laws.)"""
     from controllers.activations import SMALL_XI
     from quad_env.vecmath import SMALL_ANGLE
 
     rng = np.random.default_rng(21)
     n = 6
-    near = [make_controller(name) for _ in range(n - 1)]
-    batch = make_controller(name)
+    near = [make_controller(name, discretization=discretization) for _ in range(n - 1)]
+    batch = make_controller(name, discretization=discretization)
     batch.reset(n)
     for c in near:
         c.reset(1)
