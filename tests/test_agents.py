@@ -152,6 +152,22 @@ def test_the_train_command_refuses_bad_training_env_kwargs(tmp_path, capsys):
     assert err.count("\n") == 1 and "mass_scal" in err and "Traceback" not in err and not out.exists()
 
 
+def test_the_train_command_refuses_a_run_folder_it_cannot_make_before_training(tmp_path, capsys, monkeypatch):
+    import agents.train
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("training started although --out cannot be made")
+
+    monkeypatch.setattr(agents.train, "train", refuse)
+    blocked = tmp_path / "a-file"
+    blocked.write_text("")
+    for out, words in ((blocked / "run", "cannot create folder"), (blocked, "exists and is not a folder")):
+        assert main(["train", "--env", ENV_ID, "--timesteps", "100", "--out", str(out), "--no-progress"]) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and err.startswith("quadtrack train: error: --out") and words in err, err
+        assert "Traceback" not in err
+
+
 @pytest.mark.parametrize("algo", ["td3", "ppo"])
 def test_smoke_training_td3_ppo(tmp_path, algo):
     config = _config(tmp_path, algo, timesteps=256)

@@ -189,6 +189,47 @@ def test_compare_table_json_and_figure(capsys, tmp_path):
     assert rc == 0 and "ARPTNSMC" in out and "CNTSMC" in out and "FTRZNN" in out
 
 
+def test_output_folders_are_made_or_refused_with_one_line(tmp_path, monkeypatch):
+    """The folder check of the commands that write into a folder (train, sweep, montecarlo,
+    reproduce): a missing folder is made, empty; a file, a path through a file, an empty name
+    and a folder that cannot be written in are refused with the option's name."""
+    from quad_env.commands import simulate
+
+    made = tmp_path / "a" / "b"
+    assert simulate.check_output_folder(made, "--out") == str(made)
+    assert made.is_dir() and list(made.iterdir()) == []  # (the write probe removed again)
+    blocked = tmp_path / "a-file"
+    blocked.write_text("")
+    for path, words in ((blocked, "exists and is not a folder"), (blocked / "run", "cannot create folder"),
+                        (" ", "empty folder name")):
+        with pytest.raises(cli.UserError, match=words) as caught:
+            simulate.check_output_folder(path, "--out")
+        assert str(caught.value).startswith("--out: ") and "\n" not in str(caught.value)
+
+    def no_write(*args, **kwargs):  # (file permissions do not stop root, which CI may run as)
+        raise PermissionError(13, "Permission denied")
+
+    monkeypatch.setattr(simulate, "open", no_write, raising=False)
+    with pytest.raises(cli.UserError, match=r"cannot write in folder .* \(Permission denied\)"):
+        simulate.check_output_folder(made, "--out")
+
+
+def test_bench_refuses_a_save_path_it_cannot_write_before_it_measures(capsys, monkeypatch, tmp_path):
+    import quad_env.benchmark
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("the benchmark ran although --save cannot be written")
+
+    monkeypatch.setattr(quad_env.benchmark, "run_benchmarks", refuse)
+    blocked = tmp_path / "a-file"
+    blocked.write_text("")
+    for target, words in ((blocked / "bench.json", "is not a folder"), (tmp_path / "none" / "bench.json",
+                                                                        "does not exist"), (tmp_path, "is a folder")):
+        rc, out, err = run_cli(capsys, "bench", "--quick", "--save", str(target))
+        assert rc == 2 and err.count("\n") == 1 and err.startswith("quadtrack bench: error: --save"), err
+        assert words in err and "Traceback" not in err
+
+
 def test_bench_merges_env_results(capsys, monkeypatch):
     import quad_env.benchmark
 

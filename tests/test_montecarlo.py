@@ -128,6 +128,17 @@ BAD = {
 }
 
 
+def test_an_output_folder_that_cannot_be_made_is_refused_before_anything_starts(capsys, tmp_path, nothing_starts):
+    blocked = tmp_path / "a-file"
+    blocked.write_text("")
+    for out, words in ((blocked / "mc", "cannot create folder"), (blocked, "exists and is not a folder")):
+        rc, _, err = run_cli(capsys, "montecarlo", "--episodes", "4", "--seed", "0", "--out", str(out))
+        assert rc == 2, err
+        errors = [line for line in err.splitlines() if "error" in line]  # (and the first-compile notice, if any)
+        assert errors == err.splitlines()[-1:] and "Traceback" not in err, err
+        assert errors[0].startswith("quadtrack montecarlo: error: --out") and words in errors[0], err
+
+
 @pytest.mark.parametrize("case", sorted(BAD))
 def test_bad_input_one_line_exit_2_nothing_started(case, capsys, tmp_path, nothing_starts):
     out = tmp_path / "mc"

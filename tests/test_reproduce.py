@@ -129,6 +129,23 @@ def test_only_the_plain_reproduce_writes_docs(monkeypatch, tmp_path):
         assert (seen["out"], seen["report"]) == (os.path.normpath(out), os.path.normpath(report)), argv
 
 
+def test_reproduce_refuses_folders_it_cannot_write_before_it_runs(monkeypatch, tmp_path, capsys):
+    def refuse(*args, **kwargs):
+        raise AssertionError("the experiments ran although the output cannot be written")
+
+    monkeypatch.setattr("quad_env.experiments.reproduction.reproduce", refuse)
+    blocked = tmp_path / "a-file"
+    blocked.write_text("")
+    for argv, words in ((["--out", str(blocked / "figs")], "--out: cannot create folder"),
+                        (["--out", str(blocked)], "--out: " + repr(str(blocked)) + " exists and is not a folder"),
+                        (["--out", str(tmp_path / "ok"), "--report", str(blocked / "R.md")],
+                         "--report: " + repr(str(blocked)) + " exists and is not a folder"),
+                        (["--out", str(tmp_path / "ok"), "--report", str(tmp_path)], "--report: ")):
+        assert main(["reproduce", "--quick", "--quiet", *argv]) == 2, argv
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and words in err and "Traceback" not in err, (argv, err)
+
+
 def _table_rows(text: str, heading: str) -> list:
     """Rows (lists of cells) of the first table after the heading that contains ``heading``."""
     start = next(i for i, line in enumerate(text.splitlines()) if line.startswith("### ") and heading in line)

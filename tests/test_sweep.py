@@ -168,6 +168,15 @@ def test_bad_input_one_line_exit_2_nothing_started(case, capsys, tmp_path, nothi
     assert not out.exists()
 
 
+def test_a_sweep_folder_that_cannot_be_made_is_refused_before_anything_starts(capsys, tmp_path, nothing_starts):
+    blocked = tmp_path / "a-file"
+    blocked.write_text("")
+    for out, words in ((blocked / "sweep", "cannot create folder"), (blocked, "exists and is not a folder")):
+        rc, _, err = run_cli(capsys, "sweep", "--timesteps", "100", "--num-cpus", "2", "--out", str(out))
+        assert rc == 2, err
+        assert err.count("\n") == 1 and err.startswith("quadtrack sweep: error: --out") and words in err, err
+
+
 def test_training_env_kwargs_go_to_every_trial_and_the_command_line():
     spec = SweepSpec(seeds=[0, 100], env_kwargs={"duration": 1.0}, train_env_kwargs={"mass_scale": [0.7, 1.3]},
                      grid={"gamma": [0.9, 0.95]})

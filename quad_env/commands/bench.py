@@ -102,10 +102,13 @@ def run(args) -> int:
 
     from quad_env.benchmark import PEER_SCRIPT, machine_facts, peak_memory_mb, peer_rate, run_benchmarks
     from quad_env.cli import UserError
+    from quad_env.commands.simulate import check_writable
 
     peer_python = args.peer_python
     if peer_python is not None and shutil.which(peer_python) is None and not os.access(peer_python, os.X_OK):
         raise UserError(f"--peer-python: {peer_python} is not an executable Python")
+    if args.save:  # before the measurements, which take minutes
+        check_writable(args.save, "--save")
     peer = None if peer_python is None else (lambda n: peer_rate(peer_python, n))
     results = run_benchmarks(quick=args.quick, peer=peer)  # the peer right after each batch size
     if peer_python is not None:

@@ -94,16 +94,14 @@ def run(args) -> int:
 
     from agents.cluster import check_address, cluster_cpus, local_cpu_count, ray_session, require
     from quad_env.cli import UserError, user_input
+    from quad_env.commands.simulate import check_output_folder
 
     with user_input():
         require("ray")
         env_id, env_kwargs = validate(args)
-    out = Path(args.out)
-    if out.exists() and not out.is_dir():
-        raise UserError(f"--out {out} exists and is not a folder")
     with user_input():
         address = check_address(args.address) if args.address else None  # before anything starts
-    out.mkdir(parents=True, exist_ok=True)
+    out = Path(check_output_folder(args.out, "--out"))  # (the last check: refused input creates no folder)
 
     import time
 

@@ -42,23 +42,13 @@ def add_parser(subparsers) -> None:
 
 def _check_paths(out_dir: str, report: str) -> None:
     from quad_env.cli import UserError
+    from quad_env.commands.simulate import check_output_folder, check_writable
 
-    if os.path.exists(out_dir) and not os.path.isdir(out_dir):
-        raise UserError(f"--out: {out_dir!r} exists and is not a folder")
-    if os.path.isdir(report):
+    if os.path.isdir(report):  # (refused before --out's folder is made)
         raise UserError(f"--report: {report!r} is a folder, not a file")
-    for option, folder in (("--out", out_dir), ("--report", os.path.dirname(os.path.abspath(report)))):
-        try:
-            os.makedirs(folder, exist_ok=True)
-        except OSError as exc:
-            raise UserError(f"{option}: cannot create folder {folder!r} ({exc.strerror or exc})") from None
-    for path in (os.path.join(out_dir, ".quadtrack-write-test"), report + ".quadtrack-write-test"):
-        try:
-            with open(path, "w"):
-                pass
-            os.remove(path)
-        except OSError as exc:
-            raise UserError(f"cannot write {os.path.dirname(path) or '.'!r} ({exc.strerror or exc})") from None
+    check_output_folder(out_dir, "--out")
+    check_output_folder(os.path.dirname(os.path.abspath(report)), "--report")
+    check_writable(report, "--report")
 
 
 def run(args) -> int:

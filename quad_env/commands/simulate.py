@@ -12,9 +12,9 @@ the printed numbers are :func:`quad_env.metrics.run_summary` (the same numbers
 T_p, the disturbance expression, and that the ``--save``/``--plot`` files can be written),
 so a bad input costs no simulation time: it prints one line and exits with status 2.
 
-The helpers of this module (:func:`parse_x0`, :func:`check_writable`,
+The helpers of this module (:func:`parse_x0`, :func:`check_writable`, :func:`check_output_folder`,
 :func:`build_controller`, the scenario arguments and checks) are shared with ``quadtrack compare``,
-which draws its own figure.
+which draws its own figure; the path checks with every command that writes files.
 """
 
 from __future__ import annotations
@@ -73,6 +73,8 @@ def check_writable(path, option: str) -> str:
     if os.path.isdir(path):
         raise _user_error(f"{option}: {path!r} is a folder, not a file")
     parent = os.path.dirname(os.path.abspath(path))
+    if os.path.exists(parent) and not os.path.isdir(parent):
+        raise _user_error(f"{option}: {parent!r} is not a folder")
     if not os.path.isdir(parent):
         raise _user_error(f"{option}: folder {parent!r} does not exist")
     existed = os.path.exists(path)
@@ -86,6 +88,34 @@ def check_writable(path, option: str) -> str:
             os.remove(path)
         except OSError:
             pass
+    return path
+
+
+def check_output_folder(path, option: str) -> str:
+    """Make sure ``path`` is a folder a command can write in *before* it runs; return it as a string.
+
+    A missing folder is created with its parents (the command would create it anyway); a path
+    that exists and is not a folder, a folder that cannot be created (a file on the way, no
+    permission) or one that cannot be written in is refused with a one-line :class:`UserError`.
+    Shared by every command that writes into a folder (``reproduce``, ``train``, ``sweep``,
+    ``montecarlo``); call it last among a command's checks, so that refused input creates nothing.
+    """
+    path = os.fspath(path)
+    if not path.strip():
+        raise _user_error(f"{option}: empty folder name")
+    if os.path.exists(path) and not os.path.isdir(path):
+        raise _user_error(f"{option}: {path!r} exists and is not a folder")
+    try:
+        os.makedirs(path, exist_ok=True)
+    except OSError as exc:
+        raise _user_error(f"{option}: cannot create folder {path!r} ({exc.strerror or exc})") from None
+    probe = os.path.join(path, ".quadtrack-write-test")
+    try:
+        with open(probe, "w"):
+            pass
+        os.remove(probe)
+    except OSError as exc:
+        raise _user_error(f"{option}: cannot write in folder {path!r} ({exc.strerror or exc})") from None
     return path
 
 

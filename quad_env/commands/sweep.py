@@ -132,6 +132,7 @@ def run(args) -> int:
         write_summary,
     )
     from quad_env.cli import UserError, user_input
+    from quad_env.commands.simulate import check_output_folder
 
     out = Path(args.out)
     # 1. The whole input, before anything starts.
@@ -158,8 +159,6 @@ def run(args) -> int:
             spec = spec_from_args(args)
         if (out / SPEC_FILE).exists():
             raise UserError(f"{out} already holds a sweep; continue it with --resume or pick another --out")
-        if out.exists() and not out.is_dir():
-            raise UserError(f"--out {out} exists and is not a folder")
     with user_input():
         validate_spec(spec)
     local_cpus = args.num_cpus or local_cpu_count()
@@ -167,6 +166,7 @@ def run(args) -> int:
         raise UserError(f"--cpus-per-trial {args.cpus_per_trial} is more than the local Ray's {local_cpus} CPUs")
     with user_input():
         address = check_address(args.address) if args.address else None  # reachable, before anything starts
+    check_output_folder(out, "--out")  # (the last check: refused input creates no folder)
     overlaps = training_seed_overlaps(spec)
     if overlaps and not args.resume:
         a, b = overlaps[0]

@@ -51,6 +51,7 @@ def run(args) -> int:
     from agents.config import TrainConfig, merge_env_kwargs, parse_key_values, resolve_hyperparams
     from agents.train import check_run, train
     from quad_env.cli import user_input
+    from quad_env.commands.simulate import check_output_folder
 
     out = args.out or f"runs/{args.algo}-{args.env.split(':')[-1]}"
     with user_input():  # the whole input, before training starts
@@ -76,6 +77,7 @@ def run(args) -> int:
                                  checkpoint_freq=args.checkpoint_freq, device=args.device,
                                  torch_threads=args.threads, progress=not args.no_progress)
         check_run(config, resume=args.resume)
+    check_output_folder(out, "--out")  # (the last check: refused input creates no folder)
     summary = train(config, resume=args.resume, command=getattr(args, "invocation", None))
     print(f"trained {summary['steps']} steps in {summary['wall_s']:.0f} s; best evaluation: return "
           f"{summary['best_return']:.4g}, diverged share {summary['best_diverged_share']:.3g}; "
