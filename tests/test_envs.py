@@ -117,6 +117,51 @@ def test_same_seed_same_actions_same_episode(env_id):
     assert not np.array_equal(a[1][0], c[1][0])  # another seed, another episode
 
 
+def _continue(env, seed, steps):
+    """``steps`` steps of random actions from ``seed``, resetting (unseeded) where an episode ends:
+    every observation, reward, flag and info array on the way."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for _ in range(steps):
+        obs, r, te, tr, info = env.step(rng.uniform(-1, 1, env.action_space.shape).astype(np.float32))
+        out.append((obs, r, te, tr, info["error"], info["control"]))
+        if te or tr:
+            obs, info = env.reset()
+            out.append((obs, info["plant_scales"], info["reference"]))
+    return out
+
+
+@pytest.mark.parametrize("env_id, knobs, warm", [
+    ("QuadTrackingResidual-v0", KNOBS, 3),  # (its episodes end after about 6 steps: the expert's are lost)
+    ("QuadTrackingResidual-v0", {}, 17),
+    ("QuadTracking-v0", KNOBS, 17),
+], ids=["residual-knobs", "residual-defaults", "tracking-knobs"])
+@pytest.mark.parametrize("how", ["deepcopy", "pickle"])
+def test_a_copied_or_pickled_env_steps_as_the_original_bit_for_bit(env_id, knobs, warm, how):
+    """copy.deepcopy(env) and pickle (gym.make's wrappers around it): mid-episode, the copy
+    takes the same steps as the original from the same actions, through the episodes that
+    follow (resets drawn from the copied generator), and shares no memory with it (the original
+    runs first, so a shared array would start the copy where the original ended)."""
+    import copy
+    import pickle
+
+    env = make(env_id, **knobs)
+    env.reset(seed=21)
+    for _ in range(warm):
+        env.step(np.zeros(env.action_space.shape, dtype=np.float32))
+    raw = env.unwrapped
+    assert not raw._over  # (mid-episode: the expert's state, the delay line, the filter hold something)
+    assert not raw.residual or any(np.any(a) for a in raw._batch.expert_state)
+    twin = copy.deepcopy(env) if how == "deepcopy" else pickle.loads(pickle.dumps(env))
+    assert twin.unwrapped._batch is not raw._batch
+    a, b = _continue(env, 1, 130), _continue(twin, 1, 130)
+    assert len(a) == len(b)
+    for row_a, row_b in zip(a, b):
+        for x, y in zip(row_a, row_b):
+            assert np.array_equal(x, y)
+    assert not np.array_equal(_continue(env, 2, 5)[-1][0], _continue(twin, 3, 5)[-1][0])  # (other actions)
+
+
 def test_reset_draws_only_from_np_random():
     env = make("QuadTrackingResidual-v0", **KNOBS).unwrapped
     env.reset(seed=3)

@@ -52,6 +52,36 @@ def test_checkers_on_rotor_envs(env_id, knobs):
     env.close()
 
 
+@pytest.mark.parametrize("env_id", ["QuadTrackingResidual-v0", "QuadTracking-v0"])
+def test_a_pickled_rotor_env_steps_as_the_original_bit_for_bit(env_id):
+    """pickle of a rotor env with every knob on (random tau_m and plant, delay and its
+    compensation, noise, wind), mid-episode, single and vector: the same steps from the same
+    actions, resets included."""
+    import pickle
+
+    def run(env, seed, steps, shape):
+        rng = np.random.default_rng(seed)
+        out = []
+        for _ in range(steps):
+            obs, r, te, tr, info = env.step(rng.uniform(-1, 1, shape).astype(np.float32))
+            out.append((obs, r, te, tr, info["error"], info["control"]))
+            if np.ndim(te) == 0 and (te or tr):
+                out.append(env.reset()[0])
+        return out
+
+    knobs = ROTOR_KNOBS if env_id == "QuadTrackingResidual-v0" else TRACKING_KNOBS
+    single = make(env_id, **knobs)
+    vector = (QuadTrackingResidualVectorEnv if env_id == "QuadTrackingResidual-v0" else QuadTrackingVectorEnv)(
+        3, max_episode_steps=1000, **knobs)
+    for env, shape in ((single, single.action_space.shape), (vector, vector.action_space.shape)):
+        env.reset(seed=4)
+        run(env, 0, 9, shape)
+        twin = pickle.loads(pickle.dumps(env))
+        for row_a, row_b in zip(run(env, 1, 60, shape), run(twin, 1, 60, shape)):  # (50-step episodes)
+            for x, y in zip(row_a, row_b):
+                assert np.array_equal(x, y)
+
+
 def test_spaces_on_rotors():
     res = make("QuadRotorResidualBenchmark-v0")
     trk = make("QuadTracking-v0", preset="rotor-residual-benchmark")

@@ -138,6 +138,34 @@ def test_same_step_autoreset_and_final_obs():
     assert np.all(vec.batch.step_count == 0)
 
 
+@pytest.mark.parametrize("mode", [AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP])
+def test_a_pickled_vector_env_steps_as_the_original_bit_for_bit(mode):
+    """pickle and copy.deepcopy of the vector env mid-run: the copies take the original's steps
+    from the same actions, autoresets included (drawn from the copied per-drone generators)."""
+    import copy
+    import pickle
+
+    def run(env, seed, steps):
+        rng = np.random.default_rng(seed)
+        out = []
+        for _ in range(steps):
+            obs, r, te, tr, info = env.step(rng.uniform(-1, 1, (5, 6)).astype(np.float32))
+            out.append((obs, r, te, tr, info["error"], info["control"], info["expert_control"]))
+        return out
+
+    env = QuadTrackingResidualVectorEnv(5, autoreset_mode=mode, max_episode_steps=30, **DELAY_KNOBS)
+    env.reset(seed=8)
+    run(env, 0, 13)
+    twins = (pickle.loads(pickle.dumps(env)), copy.deepcopy(env))
+    reference = run(env, 1, 70)  # (30-step episodes: every drone autoresets twice)
+    assert sum(bool(row[3].any()) for row in reference) >= 2
+    for twin in twins:
+        assert twin.batch is not env.batch
+        for row_a, row_b in zip(reference, run(twin, 1, 70)):
+            for x, y in zip(row_a, row_b):
+                assert np.array_equal(x, y)
+
+
 def test_disabled_autoreset_needs_reset_mask():
     vec = QuadTrackingVectorEnv(2, max_episode_steps=2, autoreset_mode="Disabled")
     vec.reset(seed=0)

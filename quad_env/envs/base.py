@@ -17,6 +17,7 @@ from gymnasium import spaces
 
 from quad_env.envs.batch import DroneBatch
 from quad_env.envs.core import OBS_PREV_ACTION, EnvParams, make_env_params
+from quad_env.envs.snapshot import Snapshot
 
 
 def observation_space(params: EnvParams) -> spaces.Box:
@@ -65,13 +66,18 @@ class _DroneViews:
         self.step = batch.step_count
 
 
-class QuadEnvBase(gym.Env):
-    """Common implementation of QuadTracking-v0 and QuadTrackingResidual-v0 (see those)."""
+class QuadEnvBase(Snapshot, gym.Env):
+    """Common implementation of QuadTracking-v0 and QuadTrackingResidual-v0 (see those).
+
+    ``copy.deepcopy(env)`` and ``pickle`` give an environment that steps as this one does
+    (:class:`quad_env.envs.snapshot.Snapshot`)."""
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 10}
     residual: bool = False
+    _rebuilt = ("params", "_views", "_step_batch", "_renderer")  # (Snapshot: made by __init__ again)
 
     def __init__(self, render_mode: str | None = None, **kwargs: Any):
+        self._keep_arguments(render_mode=render_mode, **kwargs)
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
             raise ValueError(f"render_mode must be None, 'human' or 'rgb_array', got {render_mode!r}")
         self.render_mode = render_mode

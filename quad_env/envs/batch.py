@@ -83,6 +83,15 @@ class ThreadData(NamedTuple):
     saved: tuple                 #: the thread's block-wide saved expert state
 
 
+def _arrays_of(record):
+    """The NumPy arrays of ``record`` (an array, or tuples and NamedTuples of them, nested), in order."""
+    if isinstance(record, np.ndarray):
+        yield record
+    elif isinstance(record, tuple):
+        for item in record:
+            yield from _arrays_of(item)
+
+
 def _kernel_array(a, dtype) -> bool:
     """Whether ``a`` is an array the environment kernel takes as it is: C-contiguous, of ``dtype``."""
     return isinstance(a, np.ndarray) and a.dtype == dtype and a.flags.c_contiguous
@@ -419,6 +428,26 @@ class DroneBatch:
             self._set_outputs(entry.records, outputs)
 
     _empty = staticmethod(np.empty_like)  # (tests fill the new arrays instead, to see that a call writes them)
+
+    def state_arrays(self) -> list:
+        """Every array of the batch that carries state from one call to the next, in a fixed
+        order: the drones' lanes (state, measurement, the episode's plant and disturbance, step
+        counters, ...), the outputs, the expert's state and the plant scales. A batch made with
+        the same parameters and these arrays' contents steps as this one does (what copying and
+        pickling an environment rely on: :class:`quad_env.envs.snapshot.Snapshot`). The threads'
+        scratch lanes are not among them: a call's scratch does not outlive it (a block's
+        numbers do not depend on the thread that ran it before, tests/test_envs_vector.py), and
+        the parameters, the configuration and the expert's gains are made from the parameters."""
+        return list(_arrays_of((self.lanes, self.outputs, self.expert_state, self.plant_scales)))
+
+    def load_state_arrays(self, arrays) -> None:
+        """Copy ``arrays`` (:meth:`state_arrays` of a batch of the same parameters and size) into
+        this batch's own arrays, which its compiled records borrow."""
+        own = self.state_arrays()
+        if len(arrays) != len(own) or any(a.shape != b.shape or a.dtype != b.dtype for a, b in zip(own, arrays)):
+            raise ValueError("these arrays are not the state of a batch of this configuration and size")
+        for target, source in zip(own, arrays):
+            np.copyto(target, source)
 
     def reset_rows(self, mask: np.ndarray | None = None) -> None:
         """Reset the drones in ``mask`` (all when None); their episodes must have been written."""

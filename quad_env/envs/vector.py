@@ -40,6 +40,7 @@ from quad_env.envs.base import action_space, check_action, observation_space
 from quad_env.envs.batch import DroneBatch
 from quad_env.envs.core import make_env_params
 from quad_env.envs.kernels import copy_finite
+from quad_env.envs.snapshot import Snapshot
 from quad_env.parallel import compiled_entry
 
 _FLOATS = (np.dtype(np.float32), np.dtype(np.float64))
@@ -54,12 +55,16 @@ def _mode(value) -> AutoresetMode:
     raise ValueError(f"autoreset_mode must be one of {', '.join(m.value for m in AutoresetMode)}, got {value!r}")
 
 
-class _QuadVectorBase(VectorEnv):
+class _QuadVectorBase(Snapshot, VectorEnv):
     residual = False
+    _rebuilt = ("params", "_renderer", "_copy_finite")  # (Snapshot: made by __init__ again)
+    _batch_attribute = "batch"
 
     def __init__(self, num_envs: int = 1, *, max_episode_steps: int | None = None,
                  autoreset_mode: str | AutoresetMode = AutoresetMode.NEXT_STEP, render_mode: str | None = None,
                  **kwargs: Any):
+        self._keep_arguments(num_envs, max_episode_steps=max_episode_steps, autoreset_mode=autoreset_mode,
+                             render_mode=render_mode, **kwargs)
         if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
             raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
         if render_mode not in (None, "rgb_array"):
