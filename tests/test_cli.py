@@ -453,14 +453,19 @@ def test_benchmark_functions_measure_something():
     assert peak_memory_mb() > 10
 
 
-@pytest.mark.skipif(shutil.which("quadtrack") is None, reason="the quadtrack console script is not installed")
+#: The console script of the environment this interpreter runs in (beside it: found without the
+#: venv on PATH), else the one on PATH.
+CONSOLE_SCRIPT = shutil.which("quadtrack", path=os.path.dirname(sys.executable)) or shutil.which("quadtrack")
+
+
+@pytest.mark.skipif(CONSOLE_SCRIPT is None, reason="the quadtrack console script is not installed")
 def test_console_script():
     env = dict(os.environ, MPLBACKEND="Agg")
-    bad = subprocess.run(["quadtrack", "simulate", "--dt", "0"], capture_output=True, text=True, env=env,
+    bad = subprocess.run([CONSOLE_SCRIPT, "simulate", "--dt", "0"], capture_output=True, text=True, env=env,
                          timeout=120)
     assert bad.returncode == 2
     assert len(bad.stderr.strip().splitlines()) == 1 and "Traceback" not in bad.stderr
-    good = subprocess.run(["quadtrack", "simulate", "--duration", "0.5", "--json"], capture_output=True,
+    good = subprocess.run([CONSOLE_SCRIPT, "simulate", "--duration", "0.5", "--json"], capture_output=True,
                           text=True, env=env, timeout=300)
     assert good.returncode == 0, good.stderr
     assert SIMULATE_KEYS <= set(json.loads(good.stdout))
