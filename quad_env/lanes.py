@@ -51,6 +51,17 @@ def _lane(value, b):
 # --------------------------------------------------------------------------------------
 # Whole records of lane arrays (a controller's state): zero lanes, copy a lane
 # --------------------------------------------------------------------------------------
+def record_arrays(record):
+    """The NumPy arrays of ``record`` (an array, or tuples and NamedTuples of them, nested), in
+    order; other values (floats, flags) are skipped. In Python, for the records' NumPy side
+    (:meth:`quad_env.envs.batch.DroneBatch.state_arrays`, scripts/env_cost.py's byte counts)."""
+    if isinstance(record, np.ndarray):
+        yield record
+    elif isinstance(record, tuple):
+        for item in record:
+            yield from record_arrays(item)
+
+
 def _leaves(record, path: str = "") -> list:
     """(path, ndim) of every lane array of the record type ``record``, nested records followed:
     ``[("[0]", 2), ("[2][1]", 1), ...]``."""

@@ -137,11 +137,9 @@ def plans(n: int, repeats: int) -> dict:
 
 def record_bytes(record) -> int:
     """Bytes of the arrays of a record (a NamedTuple of arrays and records, nested)."""
-    if isinstance(record, np.ndarray):
-        return int(record.nbytes)
-    if isinstance(record, tuple):
-        return sum(record_bytes(item) for item in record)
-    return 0
+    from quad_env.lanes import record_arrays
+
+    return sum(int(a.nbytes) for a in record_arrays(record))
 
 
 def cache_bytes(level: int) -> int | None:

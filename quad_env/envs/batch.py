@@ -25,6 +25,7 @@ from quad_env import _numba_cache
 from quad_env.envs import kernels
 from quad_env.envs.core import EnvParams, build_config, paper_initial_states
 from quad_env.envs.episode import Episode, draw_episode
+from quad_env.lanes import record_arrays
 from quad_env.loop import BLOCK_SIZE, lane_width
 from quad_env.model import PAPER_PLANT
 from quad_env.parallel import ServedBlocks, compiled_entry, run_blocks, thread_count
@@ -81,15 +82,6 @@ class ThreadData(NamedTuple):
     records: kernels.EnvRecords  #: data.records, the records the phases take
     scratch: kernels.EnvScratch  #: the thread's block-wide scratch lanes
     saved: tuple                 #: the thread's block-wide saved expert state
-
-
-def _arrays_of(record):
-    """The NumPy arrays of ``record`` (an array, or tuples and NamedTuples of them, nested), in order."""
-    if isinstance(record, np.ndarray):
-        yield record
-    elif isinstance(record, tuple):
-        for item in record:
-            yield from _arrays_of(item)
 
 
 def _kernel_array(a, dtype) -> bool:
@@ -438,7 +430,7 @@ class DroneBatch:
         scratch lanes are not among them: a call's scratch does not outlive it (a block's
         numbers do not depend on the thread that ran it before, tests/test_envs_vector.py), and
         the parameters, the configuration and the expert's gains are made from the parameters."""
-        return list(_arrays_of((self.lanes, self.outputs, self.expert_state, self.plant_scales)))
+        return list(record_arrays((self.lanes, self.outputs, self.expert_state, self.plant_scales)))
 
     def load_state_arrays(self, arrays) -> None:
         """Copy ``arrays`` (:meth:`state_arrays` of a batch of the same parameters and size) into
