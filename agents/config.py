@@ -28,6 +28,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 import importlib.resources
+import math
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -90,7 +91,8 @@ class TrainConfig:
     eval_freq : environment steps between evaluations.
     eval_episodes : episodes per evaluation during training.
     checkpoint_freq : environment steps between checkpoints (model, replay buffer, normaliser),
-        taken at the first evaluation at or after each multiple; also at the end of training.
+        taken at the first rollout start at or after each multiple (with the evaluation when one
+        is due then); also at the end of training.
     device : torch device ("cpu" by default: small networks are faster there).
     torch_threads : torch intra-op threads (1 keeps a shared machine usable).
     progress : show a progress bar.
@@ -262,3 +264,49 @@ def merge_env_kwargs(hyperparams: dict, overrides: dict | None = None, key: str 
 def algorithm_kwargs(hyperparams: dict) -> dict:
     """The part of the hyperparameters passed to the SB3 algorithm's constructor."""
     return {k: copy.deepcopy(v) for k, v in hyperparams.items() if k not in NON_ALGORITHM_KEYS}
+
+
+def check_algorithm_keys(algo: str, hyperparams: dict) -> None:
+    """Refuse a hyperparameter that the SB3 algorithm does not take (before any run starts)."""
+    import inspect
+
+    from agents.residual import ALGORITHM_CLASSES
+
+    accepted = set(inspect.signature(ALGORITHM_CLASSES[algo].__init__).parameters) - {"self"}
+    unknown = sorted(set(algorithm_kwargs(hyperparams)) - accepted - {"learning_starts"})
+    if unknown:
+        raise ValueError(f"{algo} has no hyperparameter {', '.join(unknown)}")
+
+
+def _is_number(value) -> bool:
+    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+
+
+def check_hyperparams(algo: str, hyperparams: dict) -> None:
+    """One-line ValueError for hyperparameters a run would refuse only once it has started.
+
+    The keys the SB3 algorithm does not take (:func:`check_algorithm_keys`) and the values of
+    the keys this package reads itself (:data:`NON_ALGORITHM_KEYS`: ``frame_stack``,
+    ``normalize``, ``gamma`` (also the normaliser's), the residual practice's); the values of
+    the algorithm's own keyword arguments are left to its constructor, which
+    :func:`agents.train.check_run` calls once on a throwaway environment.
+    """
+    from agents.environments import normalize_options
+
+    check_algorithm_keys(algo, hyperparams)
+    frame_stack = hyperparams.get("frame_stack")
+    if frame_stack is not None and (not isinstance(frame_stack, int) or isinstance(frame_stack, bool)
+                                    or frame_stack < 1):
+        raise ValueError(f"frame_stack must be a positive integer, got {frame_stack!r}")
+    gamma = hyperparams.get("gamma", 0.99)
+    if not _is_number(gamma) or not 0.0 <= gamma <= 1.0:
+        raise ValueError(f"gamma must be a number in [0, 1], got {gamma!r}")
+    normalize_options(hyperparams.get("normalize"), float(gamma))  # (its keys: VecNormalize's constructor)
+    init_std = hyperparams.get("residual_init_std", RESIDUAL_DEFAULTS["residual_init_std"])
+    if init_std is not None and not (_is_number(init_std) and init_std > 0):
+        raise ValueError(f"residual_init_std must be a positive number or null, got {init_std!r}")
+    noise_std = hyperparams.get("warmup_noise_std", RESIDUAL_DEFAULTS["warmup_noise_std"])
+    if not (_is_number(noise_std) and noise_std >= 0):
+        raise ValueError(f"warmup_noise_std must be a non-negative number, got {noise_std!r}")
+    if hyperparams.get("warmup", "zero") not in ("zero", "uniform"):
+        raise ValueError(f"warmup must be 'zero' or 'uniform', got {hyperparams.get('warmup')!r}")

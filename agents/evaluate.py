@@ -261,6 +261,31 @@ def _pooled(episode_sets: list, dt: float, labels: list) -> tuple[dict, list, li
     return summary, rows, groups
 
 
+def check_models_fit(models: list, env_id: str, env_kwargs: dict) -> None:
+    """One-line ValueError when a :class:`TrainedModel` of ``models`` does not fit the
+    environment it is to fly (observation width, with frame stacking; action shape), checked on
+    one environment before any episode is flown (else the mismatch surfaces only when the
+    model's episodes start, after the expert's)."""
+    from agents.environments import make_vector_env
+    from agents.policy import frame_stack_of
+
+    if not models:
+        return
+    env = make_vector_env(env_id, 1, env_kwargs)
+    try:
+        obs_space, action_space = env.single_observation_space, env.single_action_space
+    finally:
+        env.close()
+    for m in models:
+        try:
+            frame_stack_of(m.model, obs_space)
+            if tuple(m.model.action_space.shape) != tuple(action_space.shape):
+                raise ValueError(f"the model's actions have shape {tuple(m.model.action_space.shape)}, "
+                                 f"the environment's {tuple(action_space.shape)}")
+        except ValueError as exc:
+            raise ValueError(f"{m.path} does not fit {env_id}: {exc}") from None
+
+
 def evaluate_models(env_id: str, env_kwargs: dict, models: list, *, episodes: int = 20,
                     seed: int = HELDOUT_SEED_BASE, pure_rl: list = (), pure_rl_env_id: str = PURE_RL_ENV_ID,
                     pure_rl_kwargs: dict | None = None, baselines: tuple = (), lowpass_alpha: float | None = None,

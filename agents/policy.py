@@ -17,6 +17,7 @@ save time.
 from __future__ import annotations
 
 import json
+import math
 import os
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -85,6 +86,19 @@ def spec_of(model, config) -> PolicySpec:
                       steps=int(model.num_timesteps))
 
 
+def json_ready(value):
+    """``value`` with every non-finite float replaced by None, recursively through dicts, lists
+    and tuples: JSON has no NaN or infinity (``json.dumps`` writes them, and readers refuse the
+    file), and an evaluation whose episodes all diverged has no RMSE."""
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {k: json_ready(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [json_ready(v) for v in value]
+    return value
+
+
 def save_policy(model, path, spec: PolicySpec, extra: dict | None = None) -> Path:
     """Write the model zip and its sidecar (``extra`` keys are added to the JSON)."""
     path = Path(path)
@@ -92,7 +106,7 @@ def save_policy(model, path, spec: PolicySpec, extra: dict | None = None) -> Pat
     data = spec.to_dict()
     data.update(extra or {})
     tmp = sidecar_path(path).with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(data, indent=2))
+    tmp.write_text(json.dumps(json_ready(data), indent=2, allow_nan=False))
     os.replace(tmp, sidecar_path(path))
     return path
 
@@ -105,7 +119,7 @@ def update_sidecar(zip_path, **blocks) -> Path:
     data = json.loads(side.read_text())
     data.update(blocks)
     tmp = side.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(data, indent=2))
+    tmp.write_text(json.dumps(json_ready(data), indent=2, allow_nan=False))
     os.replace(tmp, side)
     return side
 
@@ -137,8 +151,12 @@ def load_policy(zip_path, algo: str | None = None):
     from agents.residual import load_model
 
     path = Path(zip_path)
+    if not str(zip_path).strip():
+        raise ValueError("empty model file name")
     if not path.exists():
         raise ValueError(f"model file not found: {path}")
+    if not path.is_file():
+        raise ValueError(f"{path} is not a model file (a folder?)")
     spec = read_spec(path)
     model = load_model(path, algo=algo or (spec.algo if spec else None))
     return model, spec

@@ -59,7 +59,14 @@ from pathlib import Path
 
 import yaml
 
-from agents.config import ALGORITHMS, HELDOUT_SEED_BASE, TrainConfig, merge_env_kwargs, resolve_hyperparams, yaml_value
+from agents.config import (
+    ALGORITHMS,
+    HELDOUT_SEED_BASE,
+    TrainConfig,
+    merge_env_kwargs,
+    resolve_hyperparams,
+    yaml_value,
+)
 
 #: the metrics of each trial in summary.json (held-out evaluation of its model), aggregated over trials
 AGGREGATE_METRICS = ("rmse", "chattering", "max_error", "control_effort", "diverged_share")
@@ -430,7 +437,7 @@ def validate_spec(spec: SweepSpec) -> None:
         if clash:
             raise ValueError(f"{', '.join(sorted(clash))} both fixed (--hyperparams) and in --grid")
         probes = spec.grid_configurations()
-    from agents.environments import check_env_kwargs
+    from agents.train import check_run
 
     for config in probes:
         for seed in spec.seeds:
@@ -438,10 +445,9 @@ def validate_spec(spec: SweepSpec) -> None:
                 raise ValueError(f"seeds must be non-negative integers, got {seed!r}")
             tc = spec.train_config(config, seed, "unused")
             tc.validate()
-        check_algorithm_keys(spec.algo, tc.hyperparams)
-        check_env_kwargs(tc.env_id, tc.env_kwargs)  # (as quadtrack train does, before any trial starts)
-        if tc.train_env_kwargs:
-            check_env_kwargs(tc.env_id, tc.training_env_kwargs())
+        # as quadtrack train checks a run, before any trial starts: the environment keywords, the
+        # hyperparameters, the device, and the model built once (its constructor's own checks)
+        check_run(tc, build=True)
 
 
 def _space_corners(space: dict) -> list[dict]:
@@ -452,19 +458,6 @@ def _space_corners(space: dict) -> list[dict]:
         values = spec["values"] if spec["type"] == "choice" else [spec["low"], spec["high"]]
         probes += [{name: v} for v in values]
     return probes
-
-
-def check_algorithm_keys(algo: str, hyperparams: dict) -> None:
-    """Refuse a hyperparameter that the SB3 algorithm does not take (before any trial starts)."""
-    import inspect
-
-    from agents.config import algorithm_kwargs
-    from agents.residual import ALGORITHM_CLASSES
-
-    accepted = set(inspect.signature(ALGORITHM_CLASSES[algo].__init__).parameters) - {"self"}
-    unknown = sorted(set(algorithm_kwargs(hyperparams)) - accepted - {"learning_starts"})
-    if unknown:
-        raise ValueError(f"{algo} has no hyperparameter {', '.join(unknown)}")
 
 
 def training_seed_overlaps(spec: SweepSpec) -> list[tuple[int, int]]:

@@ -48,8 +48,10 @@ EVAL_FIELDS = ("steps", "wall_s", "return_mean", "return_std", "rmse_mean", "cha
 
 
 def _write_json(path: Path, data: dict) -> None:
+    from agents.policy import json_ready
+
     tmp = path.with_suffix(path.suffix + ".tmp")
-    tmp.write_text(json.dumps(data, indent=2))
+    tmp.write_text(json.dumps(json_ready(data), indent=2, allow_nan=False))
     os.replace(tmp, path)
 
 
@@ -116,13 +118,15 @@ def _make_callback(config: TrainConfig, out: Path, eval_env, wall_offset: float,
 
         def _on_rollout_start(self):
             # At a rollout start the step count, the weights and the replay buffer agree:
-            # the right moment for an evaluation and a checkpoint.
+            # the right moment for an evaluation and a checkpoint (each on its own schedule).
+            checkpoint = self.num_timesteps >= self.next_checkpoint
             if self.num_timesteps >= self.next_eval:
-                checkpoint = self.num_timesteps >= self.next_checkpoint
                 self.evaluate_and_checkpoint(checkpoint)
                 self.next_eval = (self.num_timesteps // config.eval_freq + 1) * config.eval_freq
-                if checkpoint:
-                    self.next_checkpoint = (self.num_timesteps // config.checkpoint_freq + 1) * config.checkpoint_freq
+            elif checkpoint:
+                save_checkpoint(self.model, out, config, wall_offset + time.perf_counter() - self.started, self.best)
+            if checkpoint:
+                self.next_checkpoint = (self.num_timesteps // config.checkpoint_freq + 1) * config.checkpoint_freq
 
         def _on_training_end(self):
             self.bar.update(self.model.num_timesteps - self.bar.n)
@@ -151,6 +155,7 @@ def _make_callback(config: TrainConfig, out: Path, eval_env, wall_offset: float,
             self.logger.record("eval/rmse", row["rmse_mean"])
             self.logger.record("eval/chattering", row["chattering_mean"])
             self.logger.record("eval/diverged_share", row["diverged_share"])
+            self.logger.dump(self.num_timesteps)  # (as SB3's EvalCallback: else the next dump's step, or lost)
             key = selection_key(row)
             if key < self.best:
                 self.best = key
@@ -231,13 +236,17 @@ def _restore_vec_normalize(env, path: Path):
     return env
 
 
-def check_run(config: TrainConfig, resume: bool = False) -> tuple[TrainConfig, dict | None]:
+def check_run(config: TrainConfig, resume: bool = False, build: bool = True) -> tuple[TrainConfig, dict | None]:
     """Check a run before anything starts; returns the configuration to train with (the saved
     one when resuming) and the last checkpoint's record (None for a new run).
 
     Raises a one-line ValueError for an inconsistent configuration, environment keywords the
-    environment refuses, a folder that already holds a run, or nothing to resume. Writes nothing.
+    environment refuses, hyperparameters the run would refuse (:func:`agents.config.check_hyperparams`;
+    for a new run and ``build`` the model is also built once, on a throwaway training environment,
+    so that the algorithm's constructor refuses its bad values now rather than after the run
+    folder is made), a folder that already holds a run, or nothing to resume. Writes nothing.
     """
+    from agents.config import check_hyperparams
     from agents.environments import check_env_kwargs
 
     out = Path(config.out)
@@ -264,7 +273,36 @@ def check_run(config: TrainConfig, resume: bool = False) -> tuple[TrainConfig, d
     check_env_kwargs(config.env_id, config.env_kwargs)
     if config.train_env_kwargs:
         check_env_kwargs(config.env_id, config.training_env_kwargs())
+    check_hyperparams(config.algo, config.hyperparams)
+    _check_device(config.device)
+    if build and checkpoint is None:  # (resuming: the saved configuration built its model when it began)
+        from agents.residual import build_model
+
+        env = _training_env(config)
+        try:
+            build_model(config.algo, env, config.hyperparams, seed=config.seed, device=config.device)
+        finally:
+            env.close()
     return config, checkpoint
+
+
+def _check_device(device: str) -> None:
+    """One-line ValueError for a device name torch does not know (``--device nosuch``)."""
+    import torch
+
+    try:
+        torch.device(device)
+    except (RuntimeError, TypeError) as exc:
+        raise ValueError(f"unknown device {device!r}: {str(exc).splitlines()[0]}") from None
+
+
+def _training_env(config: TrainConfig):
+    """The training ``VecEnv`` of a run (:func:`agents.environments.make_training_vec_env`)."""
+    from agents.environments import make_training_vec_env, normalize_options
+
+    normalize = normalize_options(config.hyperparams.get("normalize"), float(config.hyperparams.get("gamma", 0.99)))
+    return make_training_vec_env(config.env_id, config.n_envs, config.training_seed(), config.training_env_kwargs(),
+                                 frame_stack=int(config.hyperparams.get("frame_stack", 1) or 1), normalize=normalize)
 
 
 def train(config: TrainConfig, resume: bool = False, command: str | None = None) -> dict:
@@ -277,15 +315,15 @@ def train(config: TrainConfig, resume: bool = False, command: str | None = None)
     """
     import torch
 
-    from agents.environments import make_training_vec_env, make_vector_env, normalize_options
+    from agents.environments import make_vector_env
     from agents.policy import save_policy, spec_of
     from agents.residual import build_model, load_model
 
-    # 1. The checks (check_run), then the run folder and the configuration beside the checkpoints.
-    config, checkpoint = check_run(config, resume)
+    # 1. The checks (check_run; the model it would build on a throwaway environment is built
+    #    for real below, before the run folder is made: a value only the algorithm's constructor
+    #    refuses leaves no folder behind).
+    config, checkpoint = check_run(config, resume, build=False)
     out = Path(config.out)
-    out.mkdir(parents=True, exist_ok=True)
-    config.save(out / "config.yml")
 
     # 2. Seeding and threads: one torch thread keeps a shared machine usable and is the
     #    fastest for these small networks anyway.
@@ -294,9 +332,7 @@ def train(config: TrainConfig, resume: bool = False, command: str | None = None)
     # 3. Environments: training sub-environment i seeded training_seed() + i, made with
     #    training_env_kwargs() (env_kwargs, then train_env_kwargs over them); evaluation
     #    environments apart, made with env_kwargs, seeded EVAL_SEED_BASE + k at every evaluation.
-    normalize = normalize_options(config.hyperparams.get("normalize"), float(config.hyperparams.get("gamma", 0.99)))
-    env = make_training_vec_env(config.env_id, config.n_envs, config.training_seed(), config.training_env_kwargs(),
-                                frame_stack=int(config.hyperparams.get("frame_stack", 1) or 1), normalize=normalize)
+    env = _training_env(config)
     if checkpoint is not None and checkpoint.get("vec_normalize"):
         env = _restore_vec_normalize(env, out / "checkpoints" / checkpoint["vec_normalize"])
     eval_env = make_vector_env(config.env_id, config.eval_episodes, config.env_kwargs)
@@ -321,7 +357,11 @@ def train(config: TrainConfig, resume: bool = False, command: str | None = None)
                 best = min(best, selection_key(saved_best))
         _truncate_evaluations(out / "evaluations.csv", int(checkpoint["steps"]))
 
-    # 5. Train until config.timesteps environment steps in all.
+    # 5. The run folder and the configuration beside the checkpoints.
+    out.mkdir(parents=True, exist_ok=True)
+    config.save(out / "config.yml")
+
+    # 6. Train until config.timesteps environment steps in all.
     callback = _make_callback(config, out, eval_env, wall_offset, best)
     started = time.perf_counter()
     interrupted = False
@@ -332,7 +372,7 @@ def train(config: TrainConfig, resume: bool = False, command: str | None = None)
         interrupted = True
     wall = wall_offset + time.perf_counter() - started
 
-    # 6. The final evaluation, checkpoint and model (also after Ctrl-C: nothing collected is lost).
+    # 7. The final evaluation, checkpoint and model (also after Ctrl-C: nothing collected is lost).
     if not interrupted:
         callback.evaluate_and_checkpoint()
         wall = wall_offset + time.perf_counter() - started

@@ -24,6 +24,7 @@ References
 from __future__ import annotations
 
 import math
+import numbers
 from typing import NamedTuple
 
 import numba
@@ -37,6 +38,14 @@ from quad_env.vecmath import fast_asin, fast_asin_below_half, fast_exp, fast_log
 jit = numba.njit(cache=True, nogil=True, error_model="numpy")
 
 
+def check_positive(label: str, value) -> float:
+    """``value`` as a float if it is a finite real number > 0; else a one-line ValueError that
+    names the parameter ``label`` (the controllers' check of their parameters)."""
+    if isinstance(value, bool) or not isinstance(value, numbers.Real) or not 0.0 < value < math.inf:
+        raise ValueError(f"{label} must be a finite number > 0, got {value!r}")
+    return float(value)
+
+
 def predefined_time_constant(alpha: float, beta: float) -> float:
     """lambda = pi csc((1 - beta) pi / (alpha - beta)) / (alpha - beta), below (10).
 
@@ -45,8 +54,8 @@ def predefined_time_constant(alpha: float, beta: float) -> float:
     lambda equals the integral of dv / (v^alpha + v^beta) over (0, inf), which makes the
     settling-time bound (25) equal T_p / 4.
     """
-    if not (alpha > 1.0 and 0.0 < beta < 1.0):
-        raise ValueError(f"need alpha > 1 and 0 < beta < 1, got alpha={alpha}, beta={beta}")
+    if not (1.0 < alpha < math.inf and 0.0 < beta < 1.0):
+        raise ValueError(f"need a finite alpha > 1 and 0 < beta < 1, got alpha={alpha}, beta={beta}")
     return math.pi / math.sin((1.0 - beta) * math.pi / (alpha - beta)) / (alpha - beta)
 
 
@@ -90,8 +99,7 @@ def activation_params(tp: float = 2.0, alpha: float = 2.0, beta: float = 0.2, mu
                       eps1: float = 0.01) -> ActivationParams:
     """The :class:`ActivationParams` of (10)-(12) (paper defaults), validated."""
     for label, value in (("T_p", tp), ("mu", mu), ("eps1", eps1)):
-        if not (np.isfinite(value) and value > 0):
-            raise ValueError(f"{label} must be a finite number > 0, got {value}")
+        check_positive(label, value)
     lam = predefined_time_constant(alpha, beta)
     iota1, iota2 = smoothing_coefficients(alpha, beta, eps1)
     form = SquarePower() if float(alpha) == 2.0 else GeneralPower()
@@ -334,6 +342,8 @@ def p3_coefficients(c1: float, c2: float, eps2: float) -> tuple[float, float, fl
     The paper misprints both coefficients as "epsilon^2 = ..."; this is the reading by
     analogy with iota_1, iota_2 of (12), which makes p3 C^1 at |e| = epsilon_2.
     """
+    for name, value in (("c1", c1), ("c2", c2), ("eps2", eps2)):
+        check_positive(name, value)
     r = c1 / c2
     if not 0.0 < r < 1.0:
         raise ValueError(f"need 0 < c1/c2 < 1, got c1={c1}, c2={c2}")

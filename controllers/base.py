@@ -60,8 +60,8 @@ class Controller:
     # -- the interface ---------------------------------------------------------------
     def reset(self, n: int = 1) -> None:
         """Start ``n`` drones afresh: internal integral states are cleared."""
-        if int(n) < 1:
-            raise ValueError(f"number of drones must be >= 1, got {n}")
+        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
+            raise ValueError(f"number of drones must be an integer >= 1, got {n!r}")
         self.n = int(n)
         self.sliding_variable = np.zeros((self.n, 6))
 

@@ -21,7 +21,7 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
-from controllers.activations import sign
+from controllers.activations import check_positive, sign
 from controllers.compiled import CompiledController
 from controllers.implicit import (
     check_discretization,
@@ -87,8 +87,7 @@ class CNTSMC(CompiledController):
         surface = surface_p3(eta3, c1, c2, eps2)
         self.discretization = check_discretization(discretization)
         for label, value in (("k1", k1), ("k2", k2), ("k3", k3), ("k4", k4)):
-            if not (np.isfinite(value) and value > 0):
-                raise ValueError(f"{label} must be a finite number > 0, got {value}")
+            check_positive(label, value)
         super().__init__(nominal)
         self.eta3, self.c1, self.c2, self.eps2 = eta3, c1, c2, eps2
         self.k1, self.k2, self.k3, self.k4 = k1, k2, k3, k4

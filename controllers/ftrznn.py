@@ -22,7 +22,7 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
-from controllers.activations import abs_pow, sign
+from controllers.activations import abs_pow, check_positive, sign
 from controllers.compiled import CompiledController
 from controllers.implicit import (
     check_discretization,
@@ -91,8 +91,7 @@ class FTRZNN(CompiledController):
         surface = surface_p3(eta3, c1, c2, eps2)
         self.discretization = check_discretization(discretization)
         for label, value in (("eta4", eta4), ("k5", k5), ("k6", k6), ("k7", k7)):
-            if not (np.isfinite(value) and value > 0):
-                raise ValueError(f"{label} must be a finite number > 0, got {value}")
+            check_positive(label, value)
         if not (np.isfinite(k8) and k8 >= 0):
             raise ValueError(f"k8 must be a finite number >= 0, got {k8}")
         if not 0 < beta < 1:

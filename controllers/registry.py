@@ -69,8 +69,8 @@ class ControllerSpec:
         return tuple(d for d, f in (("paper", self.factory), ("rotors", self.rotor_factory)) if f is not None)
 
     def make(self, dynamics: str = "paper", vehicle=None, **kwargs) -> Controller:
-        """The controller on ``dynamics`` (``vehicle``: the rotor plant's RotorVehicle, default the
-        crazyflie preset)."""
+        """The controller on ``dynamics`` (``vehicle``: the rotor plant's RotorVehicle or a preset's
+        name, :func:`quad_env.rotors.make_vehicle`; default the crazyflie preset)."""
         if dynamics not in DYNAMICS:
             raise ValueError(f"unknown dynamics {dynamics!r}; choose one of {', '.join(DYNAMICS)}")
         if dynamics not in self.dynamics:
@@ -78,10 +78,15 @@ class ControllerSpec:
                              f"not {dynamics}")
         if dynamics == "paper":
             return self.factory(**kwargs)
-        if vehicle is None:
-            from quad_env.rotors import make_vehicle
+        from quad_env.rotors import RotorVehicle, make_vehicle
 
-            vehicle = make_vehicle()
+        if vehicle is None or isinstance(vehicle, str):
+            vehicle = make_vehicle() if vehicle is None else make_vehicle(vehicle)
+        elif not isinstance(vehicle, RotorVehicle):
+            raise TypeError(f"vehicle must be a RotorVehicle or a vehicle's name, got {type(vehicle).__name__}")
+        if "nominal" in kwargs:
+            raise ValueError(f"controller {self.name} on the rotor plant takes its nominal model from the "
+                             f"vehicle's body; give vehicle=make_vehicle(..., body=...) instead of nominal")
         return self.rotor_factory(vehicle, **kwargs)
 
 

@@ -10,9 +10,8 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numba
-import numpy as np
 
-from controllers.activations import p3_coefficients, p3_scalar, p3_slope_scalar
+from controllers.activations import check_positive, p3_coefficients, p3_scalar, p3_slope_scalar
 
 
 class SurfaceP3(NamedTuple):
@@ -28,9 +27,7 @@ class SurfaceP3(NamedTuple):
 def surface_p3(eta3: float = 2.0, c1: float = 3.0, c2: float = 5.0, eps2: float = 0.01) -> SurfaceP3:
     """The validated :class:`SurfaceP3` (paper defaults: eta3 = 2, c1/c2 = 3/5, eps2 = 0.01)."""
     ratio, l1, l2 = p3_coefficients(c1, c2, eps2)
-    for label, value in (("eta3", eta3), ("eps2", eps2)):
-        if not (np.isfinite(value) and value > 0):
-            raise ValueError(f"{label} must be a finite number > 0, got {value}")
+    check_positive("eta3", eta3)
     return SurfaceP3(float(eta3), ratio, float(eps2), l1, l2)
 
 

@@ -18,6 +18,16 @@ The folder is ``$NUMBA_CACHE_DIR/quadtrack-<hash>`` when that variable is set, e
 ``~/.cache/quadtrack/numba/<hash>``; in the latter, the five most recent folders are kept
 (a folder the user names is left alone).
 
+An index that cannot be read
+----------------------------
+numba keeps one index per cached function, a pickle of every signature it was compiled for.
+A kernel compiled for a user's own record type (a controller registered with
+:func:`controllers.kernels.register_control` in the user's module) pickles that type by its
+module, and a later process without that module on its path failed to read the index
+(``ModuleNotFoundError`` from numba's cache): every command then stopped with a traceback
+until the cache was cleared. :func:`_tolerant_index_loading` makes such an index a cache miss
+(the kernel compiles again and the index is rewritten), for every numba cache of the process.
+
 The LLVM option
 ---------------
 :data:`LLVM_OPTIONS` raises LLVM's inlining threshold while the kernels compile: they are
@@ -34,6 +44,7 @@ from __future__ import annotations
 import ast
 import hashlib
 import os
+import pickle
 import shutil
 import sys
 from pathlib import Path
@@ -144,7 +155,26 @@ def _configure() -> None:
             shutil.rmtree(path, ignore_errors=True)
 
 
+def _tolerant_index_loading() -> None:
+    """An index that cannot be unpickled reads as empty: a cache miss (module docstring)."""
+    from numba.core import caching
+
+    load = getattr(caching.IndexDataCacheFile, "_load_index", None)
+    if load is None or getattr(load, "_quadtrack_tolerant", False):
+        return
+
+    def _load_index(self):
+        try:
+            return load(self)
+        except (ImportError, AttributeError, EOFError, pickle.UnpicklingError):
+            return {}
+
+    _load_index._quadtrack_tolerant = True
+    caching.IndexDataCacheFile._load_index = _load_index
+
+
 _configure()
+_tolerant_index_loading()
 
 
 # --------------------------------------------------------------------------------------

@@ -24,6 +24,10 @@ from numba.extending import intrinsic, models, overload, register_model
 
 from quad_env._numba_cache import OVERLOAD_OPTIONS
 
+#: float64's largest finite value: ``abs(v) <= LARGEST_FLOAT`` is false for inf and NaN (the
+#: kernels' finiteness test, a comparison that vectorises)
+LARGEST_FLOAT = 1.7976931348623157e308
+
 
 @numba.njit(cache=True, nogil=True, inline="always")
 def lane_range(lo, hi):

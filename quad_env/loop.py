@@ -31,7 +31,7 @@ import numba
 import numpy as np
 
 from controllers.kernels import REF_NEXT, REF_ROWS, ControlScratch, control_lanes, model_terms
-from quad_env.lanes import borrowed, lane_range
+from quad_env.lanes import LARGEST_FLOAT, borrowed, lane_range
 from quad_env.parallel import claim_block
 from quad_env.plant import PlantSpec, RK4Work, SharedDisturbance, advance, rk4_work
 
@@ -130,7 +130,9 @@ def block_size(n: int) -> int:
 def control_step(cp, pn, X, ref_row, ref_next, cst, dt, buf, k, lo, hi):
     """The controller's step at control step k with the reference ``ref_row`` (18,) at the
     sample and ``ref_next`` (>= 12,) at the next one, the same for every drone; newly singular
-    drones stop with done = k."""
+    drones stop with done = k, and so do drones whose command or sliding variable is not
+    finite (the law overflowed: status diverged, the command zeroed), as in the loop of a
+    controller written in Python, so that no non-finite value reaches the records."""
     for r in range(18):
         value = ref_row[r]
         for b in range(*lane_range(lo, hi)):
@@ -143,11 +145,30 @@ def control_step(cp, pn, X, ref_row, ref_next, cst, dt, buf, k, lo, hi):
     # for plain and once for borrowed arrays; quad_env.lanes.borrowed)
     control_lanes(cp, pn, borrowed(X), borrowed(buf.reference), borrowed(cst), dt, borrowed(buf.command),
                   borrowed(buf.sliding), borrowed(buf.singular), borrowed(buf.terms), lo, hi)
+    # whether each drone's command and sliding variable are finite, row by row (loops over
+    # drones that vectorise), into a row of the integrator's scratch, free until the plant step
+    finite = buf.work.stage[0]
     for b in range(*lane_range(lo, hi)):
-        if buf.singular[b] and not buf.stopped[b]:
+        finite[b] = 1.0
+    for j in range(buf.command.shape[0]):
+        for b in range(*lane_range(lo, hi)):
+            finite[b] = finite[b] if abs(buf.command[j, b]) <= LARGEST_FLOAT else 0.0  # (NaN too)
+    for j in range(buf.sliding.shape[0]):
+        for b in range(*lane_range(lo, hi)):
+            finite[b] = finite[b] if abs(buf.sliding[j, b]) <= LARGEST_FLOAT else 0.0
+    for b in range(*lane_range(lo, hi)):
+        if buf.stopped[b]:
+            continue
+        if buf.singular[b]:
             buf.stopped[b] = True
             buf.code[b] = STATUS_SINGULAR
             buf.done[b] = k
+        elif finite[b] == 0.0:
+            buf.stopped[b] = True
+            buf.code[b] = STATUS_DIVERGED
+            buf.done[b] = k
+            for j in range(buf.command.shape[0]):
+                buf.command[j, b] = 0.0
 
 
 @step

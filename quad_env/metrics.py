@@ -28,6 +28,7 @@ chattering index
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -96,6 +97,8 @@ def settled_from(t, outside, hold: float = DEFAULT_HOLD) -> np.ndarray:
 def settling_time(t, error, band: float = DEFAULT_BAND, hold: float = DEFAULT_HOLD) -> np.ndarray:
     """First instant after which max_j |eps_j| <= band to the end, for at least ``hold`` s
     (module docstring); NaN where never. Shape (N,)."""
+    if not 0.0 < band < math.inf:
+        raise ValueError(f"band must be a finite number > 0, got {band!r}")
     e = _as_batch(error, "error")
     return settled_from(t, np.max(np.abs(e), axis=2) > band, hold)
 
@@ -103,6 +106,8 @@ def settling_time(t, error, band: float = DEFAULT_BAND, hold: float = DEFAULT_HO
 def tail_mask(t, tail_start: float | None = None) -> np.ndarray:
     """Boolean mask of the tail ``t >= tail_start`` (default: half of the run)."""
     t = np.asarray(t, dtype=np.float64)
+    if t.size == 0:
+        raise ValueError("no records to take a tail of (a run with record_every=0 records none)")
     if tail_start is None:
         tail_start = 0.5 * (t[-1] + (t[1] - t[0] if t.size > 1 else 0.0))
     mask = t >= tail_start

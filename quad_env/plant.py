@@ -20,8 +20,10 @@ compiled lane kernels (module :mod:`quad_env.lanes` explains lanes):
 maps record classes to specs), so :func:`plant_hold` and :func:`plant_derivative` dispatch
 when numba compiles a loop, with no run-time branch. :func:`rk4_step` and
 :func:`advance` integrate any registered plant. A new plant is one new module that builds
-a :class:`PlantSpec` and registers it (:mod:`quad_env.rotors` is the example), plus its name in
-:data:`controllers.registry.DYNAMICS` and the controllers' factories for it (the registry).
+a :class:`PlantSpec` and registers it (:mod:`quad_env.rotors` is the example); the simulator
+then runs on it any controller that reads its states and writes its inputs (model (5)'s 12
+and 6 for the paper's laws; tests/test_simulator.py adds a toy plant so). Controllers of its
+own are its name in :data:`controllers.registry.DYNAMICS` and their factories (the registry).
 
 Disturbance sources: :class:`SharedDisturbance` (the simulator: one table on the time grid
 for every drone) and :class:`LaneDisturbance` (the environments: each drone its own values).

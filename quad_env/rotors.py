@@ -357,14 +357,25 @@ ROTOR_PLANT = register_plant(PlantSpec(
 # --------------------------------------------------------------------------------------
 # numpy API (tests, users)
 # --------------------------------------------------------------------------------------
+def _rows(value, width: int, name: str, n: int | None = None) -> np.ndarray:
+    """``value`` as float64 rows (N, width) (one row (width,) gives N = 1), or ``n`` rows by
+    broadcasting; a clear ValueError otherwise (the compiled kernels behind the helpers below
+    do not check their indices)."""
+    a = np.atleast_2d(np.asarray(value, dtype=np.float64))
+    if a.ndim != 2 or a.shape[1] != width or (n is not None and a.shape[0] not in (1, n)):
+        rows = "N" if n is None else str(n)
+        raise ValueError(f"{name} must have shape ({rows}, {width}) or ({width},), got {np.shape(value)}")
+    return a if n is None else np.broadcast_to(a, (n, width))
+
+
 def rotor_state_derivative(state, command, vehicle: RotorVehicle, disturbance=None) -> np.ndarray:
     """d/dt of the rotor plant's state (N, 16) under rotor commands (N, 4) [rad/s], after the
     period's hold and settle (with tau_m = 0 the speeds are first set to the commands);
     disturbance (N, 6) or (6,)."""
-    x = np.atleast_2d(np.asarray(state, dtype=np.float64))
+    x = _rows(state, ROTOR_STATE_SIZE, "state")
     n = x.shape[0]
-    c = np.broadcast_to(np.atleast_2d(np.asarray(command, dtype=np.float64)), (n, 4))
-    d = np.zeros((n, 6)) if disturbance is None else np.broadcast_to(np.asarray(disturbance, dtype=np.float64), (n, 6))
+    c = _rows(command, 4, "command", n)
+    d = np.zeros((n, 6)) if disturbance is None else _rows(disturbance, 6, "disturbance", n)
     p = vehicle.record()
     X = np.array(x.T, order="C")
     U = np.zeros((5, n))
@@ -380,7 +391,7 @@ def rotor_state_derivative(state, command, vehicle: RotorVehicle, disturbance=No
 
 def hover_state(state12, vehicle: RotorVehicle) -> np.ndarray:
     """(N, 16) states: the rigid-body states (N, 12) with every rotor at hover speed."""
-    x = np.atleast_2d(np.asarray(state12, dtype=np.float64))
+    x = _rows(state12, 12, "state12")
     return np.concatenate([x, np.full((x.shape[0], 4), vehicle.hover_speed)], axis=1)
 
 
@@ -394,7 +405,7 @@ def _allocate_rows(p, wrench, out):
 
 def allocate(wrench, vehicle: RotorVehicle) -> np.ndarray:
     """:func:`allocate_lane` for rows (T, tau_x, tau_y, tau_z) (N, 4): (N, 5) speeds and flag."""
-    w = np.ascontiguousarray(np.atleast_2d(np.asarray(wrench, dtype=np.float64)))
+    w = np.ascontiguousarray(_rows(wrench, 4, "wrench"))
     out = np.empty((w.shape[0], 5))
     _allocate_rows(vehicle.record(), w, out)
     return out

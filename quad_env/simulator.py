@@ -37,7 +37,6 @@ from quad_env.loop import (
     records,
     status_names,
 )
-from quad_env.model import PAPER_PLANT
 from quad_env.parallel import run_blocks
 from quad_env.params import PAPER_PARAMS, QuadrotorParams
 from quad_env.plant import SharedDisturbance
@@ -192,9 +191,11 @@ def simulate(controller: Controller, reference="butterfly", disturbance=None, x0
         the paper's; may differ from ``controller.nominal``), a
         :class:`~quad_env.rotors.RotorVehicle` the rotor plant (``dynamics="rotors"``), which
         needs a rotor controller (:class:`controllers.cascade.RotorController`; its vehicle
-        is the default there). On the rotor plant x0 gives the 12 rigid-body states and
-        every rotor starts at hover speed; the records then hold 16 states (the rotor speeds
-        last) and 5 command rows (four rotor-speed commands and the saturation flag).
+        is the default there); any object with a ``record()`` of a registered plant
+        (:func:`quad_env.plant.register_plant`) whose states and inputs the controller's are.
+        On the rotor plant x0 gives the 12 rigid-body states and every rotor starts at hover
+        speed; the records then hold 16 states (the rotor speeds last) and 5 command rows (four
+        rotor-speed commands and the saturation flag).
     record_every : int
         Record every k-th control step (1 = all; 0 = none, only the final state).
     divergence_limit : float
@@ -269,14 +270,22 @@ def _plant_of(controller, plant):
     """(plant, its PlantSpec), checking that the controller runs on that plant."""
     from quad_env.plant import spec_of_record
 
-    rotor_controller = getattr(controller, "dynamics", "paper") == "rotors"
+    dynamics = getattr(controller, "dynamics", "paper")
     if plant is None:
-        plant = controller.vehicle if rotor_controller else PAPER_PARAMS
+        plant = PAPER_PARAMS if dynamics == "paper" else getattr(controller, "vehicle", None)
+        if plant is None:
+            raise ValueError(f"controller {controller.describe()} (dynamics {dynamics!r}) needs its plant: "
+                             f"pass plant=")
     spec = spec_of_record(plant.record())
-    if rotor_controller and spec.name != "rotors":
-        raise ValueError(f"controller {controller.name} runs on the rotor plant (dynamics 'rotors') only")
-    if not rotor_controller and spec is not PAPER_PLANT:
-        raise ValueError(f"the {spec.name} plant needs a rotor controller, not {controller.describe()}")
+    # a controller runs on the plant of its dynamics, or on another registered plant that has
+    # the states it reads and takes the inputs it writes (model (5)'s sizes for the paper's laws)
+    sizes = (getattr(controller, "state_size", 12), getattr(controller, "command_size", 6))
+    if spec.name != dynamics and (spec.state_size, spec.input_size) != sizes:
+        needs = "a rotor controller" if spec.name == "rotors" else f"a controller of dynamics {spec.name!r}"
+        runs = "the rotor plant (dynamics 'rotors')" if dynamics == "rotors" else f"the {dynamics} plant"
+        raise ValueError(f"the {spec.name} plant ({spec.state_size} states, {spec.input_size} inputs) needs "
+                         f"{needs}, not {controller.describe()}, which runs on {runs} ({sizes[0]} states, "
+                         f"{sizes[1]} inputs)")
     return plant, spec
 
 
@@ -290,25 +299,28 @@ def _plant_extras(plant, spec) -> dict:
 def _python_loop(controller, pp, X, ref_table, dist_tab, dt, substeps, n_steps, limit, rec, buf):
     """The loop of a controller written in Python: its command each step, the compiled plant step.
 
-    A drone whose command is not finite (or of the wrong shape) stops as diverged at that step.
+    A drone whose command or sliding variable is not finite (or of the wrong shape) stops as
+    diverged at that step, as in the compiled loop (:func:`quad_env.loop.control_step`).
     """
     n = X.shape[1]
     h = dt / substeps
     x0 = X.copy()
     for k in range(n_steps):
         u = np.asarray(controller(np.ascontiguousarray(X.T), ref_table[k], dt), dtype=np.float64)
+        s = np.asarray(controller.sliding_variable, dtype=np.float64)
         running = ~buf.stopped
-        if u.shape != (n, 6):
+        if u.shape != (n, 6) or s.shape != (n, 6):
             bad = running
-            u = np.zeros((n, 6))
+            u, s = np.zeros((n, 6)), np.zeros((n, 6))
         else:
-            bad = running & ~np.all(np.isfinite(u), axis=1)
-            u = np.where(np.isfinite(u), u, 0.0)
+            ok = np.isfinite(u).all(axis=1) & np.isfinite(s).all(axis=1)
+            bad = running & ~ok
+            u, s = np.where(ok[:, None], u, 0.0), np.where(ok[:, None], s, 0.0)
         buf.stopped[bad] = True
         buf.code[bad] = STATUS_DIVERGED
         buf.done[bad] = k
         buf.command[...] = u.T
-        buf.sliding[...] = np.asarray(controller.sliding_variable, dtype=np.float64).T
+        buf.sliding[...] = s.T
         record_step(rec, k, X, buf, 0, n)
         if plant_step(pp, X, SharedDisturbance(dist_tab, k), substeps, h, limit, buf, k, 0, n) == 0:
             break

@@ -64,7 +64,7 @@ def test_lambda_paper_value_by_plain_quadrature():
     assert predefined_time_constant(2.0, 0.2) == pytest.approx(value, rel=1e-7)
 
 
-@pytest.mark.parametrize("alpha, beta", [(1.0, 0.5), (2.0, 0.0), (2.0, 1.0), (0.5, 0.2)])
+@pytest.mark.parametrize("alpha, beta", [(1.0, 0.5), (2.0, 0.0), (2.0, 1.0), (0.5, 0.2), (math.inf, 0.2)])
 def test_lambda_refuses_bad_exponents(alpha, beta):
     with pytest.raises(ValueError):
         predefined_time_constant(alpha, beta)
@@ -207,6 +207,14 @@ def test_p3_slope_is_its_derivative(c, eps2, e):
 def test_p3_refuses_ratio_outside_unit_interval():
     with pytest.raises(ValueError):
         p3_coefficients(5.0, 3.0, 0.01)
+
+
+@pytest.mark.parametrize("c1, c2, eps2, name", [(3.0, 5.0, 0.0, "eps2"), (3.0, 0.0, 0.01, "c2"),
+                                                 (math.nan, 5.0, 0.01, "c1"), (3.0, 5.0, math.inf, "eps2")])
+def test_p3_refuses_parameters_that_are_not_finite_and_positive(c1, c2, eps2, name):
+    # (a zero eps2 or c2 divided by zero before the ratio was checked: ZeroDivisionError)
+    with pytest.raises(ValueError, match=f"^{name} must be a finite number > 0"):
+        p3_coefficients(c1, c2, eps2)
 
 
 def test_wrappers_keep_shape():

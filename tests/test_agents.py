@@ -168,6 +168,41 @@ def test_the_train_command_refuses_a_run_folder_it_cannot_make_before_training(t
         assert "Traceback" not in err
 
 
+BAD_HYPERPARAMS = ["foo=1", "normalize=foo", "normalize={foo: 1}", "residual_init_std=0", "warmup_noise_std=-1",
+                   "policy_kwargs={foo: 1}", "frame_stack=abc", "frame_stack=0", "gamma=abc", "learning_rate=-1"]
+
+
+def test_the_train_command_refuses_bad_hyperparameters_before_making_the_run_folder(tmp_path, capsys, monkeypatch):
+    """Hyperparameters the run would refuse only once started (its own keys, the algorithm's
+    constructor) are refused with the rest of the input: one line, status 2, no folder, so
+    that the same --out takes the corrected command."""
+    import agents.train
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("training started with bad hyperparameters")
+
+    monkeypatch.setattr(agents.train, "train", refuse)
+    out = tmp_path / "run"
+    for item in BAD_HYPERPARAMS:
+        code = main(["train", "--env", "QuadResidualBenchmark-v0", "--timesteps", "100", "--n-envs", "1",
+                     "--hyperparams", item, "--out", str(out), "--no-progress"])
+        err = capsys.readouterr().err
+        assert code == 2 and err.count("\n") == 1 and "Traceback" not in err, (item, err)
+        assert err.startswith("quadtrack train: error: "), err
+        assert item.split("=")[0] in err or "bad hyperparameters" in err, err
+        assert not out.exists(), item
+    code = main(["train", "--env", "QuadResidualBenchmark-v0", "--timesteps", "100", "--n-envs", "1",
+                 "--device", "nosuch", "--out", str(out), "--no-progress"])
+    err = capsys.readouterr().err
+    assert code == 2 and err.startswith("quadtrack train: error: unknown device 'nosuch'") and not out.exists()
+    # the library's train() builds the model before it makes the folder
+    config = _config(tmp_path, "sac", timesteps=100, name="lib")
+    config.hyperparams["policy_kwargs"] = {"foo": 1}
+    with pytest.raises(ValueError, match="bad hyperparameters"):
+        train(config)
+    assert not (tmp_path / "lib").exists()
+
+
 @pytest.mark.parametrize("algo", ["td3", "ppo"])
 def test_smoke_training_td3_ppo(tmp_path, algo):
     config = _config(tmp_path, algo, timesteps=256)
@@ -205,6 +240,23 @@ def test_resume_continues_the_step_count(sac_run, tmp_path):
     assert main(["train", "--out", str(tmp_path / "empty"), "--resume", "--no-progress"]) == 2
 
 
+def test_resume_refuses_the_options_that_define_a_run(sac_run, tmp_path, capsys):
+    """--resume goes on with the run's config.yml: an option that would change the run is
+    refused (even one given with its default value), not silently ignored."""
+    import shutil
+
+    config, _ = sac_run
+    run = tmp_path / "resumed"
+    shutil.copytree(config.out, run)
+    argv = ["train", "--out", str(run), "--resume", "--timesteps", "400", "--no-progress", "--algo", "td3",
+            "--hyperparams", "learning_rate=0.1", "--eval-freq", "50", "--seed", "0"]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "Traceback" not in err
+    assert "drop --algo, --seed, --hyperparams, --eval-freq" in err, err
+    assert json.loads((run / "checkpoints" / "latest.json").read_text())["steps"] == 300  # nothing ran
+
+
 def test_an_interrupted_run_keeps_what_it_collected_and_resumes(tmp_path, monkeypatch):
     from agents.residual import ResidualSAC
 
@@ -233,7 +285,52 @@ def test_an_interrupted_run_keeps_what_it_collected_and_resumes(tmp_path, monkey
     assert model.replay_buffer.pos * model.replay_buffer.n_envs == 400
 
 
+@pytest.fixture(scope="module")
+def scheduled_run(tmp_path_factory):
+    """A short run whose checkpoints (every 100 steps) fall between its evaluations (every 200);
+    the steps of each save_checkpoint call are recorded."""
+    import agents.train
+
+    config = _config(tmp_path_factory.mktemp("scheduled"), "sac", timesteps=300, checkpoint_freq=100)
+    saved, original = [], agents.train.save_checkpoint
+
+    def recording(model, *args, **kwargs):
+        saved.append(int(model.num_timesteps))
+        return original(model, *args, **kwargs)
+
+    with pytest.MonkeyPatch.context() as patch:
+        patch.setattr(agents.train, "save_checkpoint", recording)
+        train(config)
+    return config, saved
+
+
+def test_checkpoints_are_taken_every_checkpoint_freq_steps_between_evaluations(scheduled_run):
+    from pathlib import Path
+
+    config, saved = scheduled_run
+    assert saved == [100, 200, 300]
+    assert [r["steps"] for r in read_evaluations(Path(config.out) / "evaluations.csv")] == [0, 200, 300]
+    ckpt = Path(config.out) / "checkpoints"  # only the last checkpoint's files are kept
+    assert sorted(p.name for p in ckpt.iterdir()) == ["latest.json", "model_300.json", "model_300.zip",
+                                                      "replay_buffer_300.pkl", "vec_normalize_300.pkl"]
+
+
+def test_every_evaluation_reaches_tensorboard_at_its_step(scheduled_run):
+    from pathlib import Path
+
+    event_accumulator = pytest.importorskip("tensorboard.backend.event_processing.event_accumulator")
+    config, _ = scheduled_run
+    (folder,) = {p.parent for p in (Path(config.out) / "tb").rglob("events.out.tfevents.*")}
+    events = event_accumulator.EventAccumulator(str(folder))
+    events.Reload()
+    for tag in ("eval/mean_reward", "eval/rmse", "eval/chattering", "eval/diverged_share"):
+        assert [e.step for e in events.Scalars(tag)] == [0, 200, 300], tag
+    returns = [r["return_mean"] for r in read_evaluations(Path(config.out) / "evaluations.csv")]
+    np.testing.assert_allclose([e.value for e in events.Scalars("eval/mean_reward")], returns, rtol=1e-6)
+
+
 # --------------------------------------------------------------------------------------
+# Residual practice# --------------------------------------------------------------------------------------
 # Residual practice
 # --------------------------------------------------------------------------------------
 @pytest.mark.parametrize("algo", ["sac", "td3", "ppo"])
@@ -401,6 +498,45 @@ def test_evaluate_pure_rl(tmp_path, capsys):
     assert pure["diverged_share"] < 1 and pure["rmse"]["std"] > 0  # the randomised benchmark episodes
 
 
+def _plain_sb3_model(path, frame_stack=1):
+    """A Stable-Baselines3 zip without a sidecar (saved by SB3 itself, not by quadtrack train)."""
+    from stable_baselines3 import SAC
+
+    from agents.environments import make_training_vec_env
+
+    env = make_training_vec_env(ENV_ID, 1, 0, SHORT, frame_stack=frame_stack)
+    SAC("MlpPolicy", env, seed=0, buffer_size=100).save(path)
+    env.close()
+    return str(path)
+
+
+def test_evaluate_flies_a_plain_model_beside_a_described_one(sac_run, tmp_path, capsys):
+    """A model without a sidecar, given with one that has it, flies the described model's
+    environment (the sidecars that exist must agree)."""
+    config, _ = sac_run
+    plain = _plain_sb3_model(tmp_path / "plain.zip", frame_stack=2)  # (the described model's observation)
+    best = f"{config.out}/best_model.zip"
+    code = main(["evaluate", "--model", plain, best, "--episodes", "2", "--json", "--env-kwargs", "duration=1.0"])
+    assert code == 0, capsys.readouterr().err
+    result = json.loads(capsys.readouterr().out)
+    assert [s["model"] for s in result["per_seed"]] == [plain, best]
+
+
+def test_evaluate_refuses_a_model_that_does_not_fit_its_environment_before_flying(tmp_path, capsys, monkeypatch):
+    import agents.evaluate
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("episodes flown with a model that does not fit")
+
+    monkeypatch.setattr(agents.evaluate, "evaluate_models", refuse)
+    residual = _plain_sb3_model(tmp_path / "residual.zip")
+    for argv in (["--model", residual, "--env", "QuadTracking-v0"],  # a residual model on the tracking env
+                 ["--model", residual, "--pure-rl", residual]):  # a residual model as the pure-RL one
+        assert main(["evaluate", *argv, "--episodes", "2"]) == 2
+        err = capsys.readouterr().err
+        assert err.count("\n") == 1 and "Traceback" not in err and "does not fit QuadTracking-v0" in err, err
+
+
 def test_evaluate_record_writes_the_result_and_command_beside_the_model(sac_run, tmp_path, capsys):
     import shutil
 
@@ -507,3 +643,27 @@ def test_the_shipped_policy_loads_and_flies(capsys):
     result = json.loads(capsys.readouterr().out)
     expert, residual = result["policies"]["expert"], result["policies"]["residual"]
     assert residual["chattering"]["mean"] < expert["chattering"]["mean"]  # it does something, and helps
+
+
+def test_sidecars_and_summaries_hold_valid_json_when_every_evaluation_episode_diverges(tmp_path):
+    """An evaluation whose episodes all diverge has no RMSE: the CSV keeps NaN, the JSON beside
+    the model says null (json.dumps wrote NaN, which JSON readers refuse)."""
+    import json
+
+    config = _config(tmp_path, "sac", timesteps=100, name="lost")
+    config.env_kwargs = {**config.env_kwargs, "divergence_limit": 1e-6}
+    train(config)
+    for name in ("best_model.json", "final_model.json", "summary.json"):
+        text = (tmp_path / "lost" / name).read_text()
+        assert "NaN" not in text and "Infinity" not in text, name
+        json.loads(text)
+    best = json.loads((tmp_path / "lost" / "best_model.json").read_text())
+    assert best["evaluation_during_training"]["rmse_mean"] is None
+    assert best["evaluation_during_training"]["diverged_share"] == 1.0
+
+
+def test_a_folder_given_as_a_model_is_refused_in_one_line(tmp_path, capsys):
+    for model in (str(tmp_path), ""):
+        code = main(["evaluate", "--model", model, "--episodes", "1"])
+        err = capsys.readouterr().err
+        assert code == 2 and err.count("\n") == 1 and "Traceback" not in err, err

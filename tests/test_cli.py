@@ -73,11 +73,23 @@ BAD_SIMULATE = {
     "plot unknown format": ["--plot", "{tmp}/run.notanimage"],
     "save to a folder": ["--save", "{tmp}"],
     "plot to a folder": ["--plot", "{tmp}"],
+    # an expression of t that is not finite on the run's time grid (it was parsed, then the
+    # run's table raised with a traceback)
+    "expression infinite at t = 0": ["--disturbance", "1/t"],
+    "expression infinite at t = 0 (log)": ["--disturbance", "log(t)"],
+    "expression overflows at t = 1": ["--disturbance", "floor(t)*1e308*10"],
+    "expression infinite on one channel": ["--disturbance", "[sin(t), 0, 0, 0, 0, 1/t]"],
+    "tail after the last instant": ["--duration", "0.5", "--tail-start", "0.4995"],
+    "thrust-to-weight inf": ["--dynamics", "rotors", "--dt", "0.002", "--thrust-to-weight", "inf"],
+    "save to an empty name": ["--save", ""],  # (was taken as no --save: the run went ahead)
+    "plot to an empty name": ["--plot", ""],
+    "plot to a folder named as its png": ["--plot", "{tmp}/figure"],  # (writes figure.png: a folder here)
 }
 
 
 @pytest.mark.parametrize("case", sorted(BAD_SIMULATE))
 def test_simulate_bad_input_exits_2_with_one_line(case, capsys, no_run, tmp_path):
+    (tmp_path / "figure.png").mkdir()
     argv = [a.replace("{tmp}", str(tmp_path)) for a in BAD_SIMULATE[case]]
     rc, out, err = run_cli(capsys, "simulate", "--duration", "1", *argv)
     assert rc == 2, (case, out, err)
@@ -97,7 +109,8 @@ def test_check_before_run_leaves_no_file_behind(capsys, no_run, tmp_path):
 
 
 @pytest.mark.parametrize("argv", [["--trajectory", "nowhere"], ["--disturbance", "import os"], ["--dt", "-1"],
-                                  ["--out", "/nonexistent-folder-xyz/fig.png"], ["--controllers", "pid"]])
+                                  ["--out", "/nonexistent-folder-xyz/fig.png"], ["--controllers", "pid"],
+                                  ["--out", ""], ["--disturbance", "1/t"]])
 def test_compare_bad_input_exits_2(argv, capsys, no_run):
     rc, out, err = run_cli(capsys, "compare", "--duration", "1", *argv)
     assert rc == 2
@@ -174,6 +187,23 @@ def test_simulate_save_keeps_the_exact_file_name(capsys, tmp_path):
     assert target.exists() and not (tmp_path / "records.bin.npz").exists()
 
 
+def test_a_figure_name_without_an_extension_is_written_as_the_png_it_says(capsys, tmp_path):
+    # (matplotlib adds ".png" to such a name: the check and the message named the other path)
+    target = tmp_path / "figure"
+    rc, out, err = run_cli(capsys, "simulate", "--duration", "0.5", "--plot", str(target))
+    assert rc == 0, err
+    assert (tmp_path / "figure.png").exists() and not target.exists()
+    assert f"figure written to {target}.png" in out
+
+
+def test_compare_reports_the_duration_and_tail_it_ran(capsys):
+    # --duration 0.0035 at dt 1 ms runs 4 control periods (as simulate does): 0.004 s, tail from 0.002 s
+    rc, out, err = run_cli(capsys, "compare", "--duration", "0.0035", "--controllers", "cntsmc", "--json")
+    assert rc == 0, err
+    data = json.loads(out)
+    assert data["duration"] == pytest.approx(0.004) and data["tail_start"] == pytest.approx(0.002)
+
+
 def test_compare_table_json_and_figure(capsys, tmp_path):
     fig = tmp_path / "fig.png"
     rc, out, err = run_cli(capsys, "compare", "--trajectory", "butterfly", "--disturbance", "3", "--duration", "3",
@@ -212,6 +242,37 @@ def test_output_folders_are_made_or_refused_with_one_line(tmp_path, monkeypatch)
     monkeypatch.setattr(simulate, "open", no_write, raising=False)
     with pytest.raises(cli.UserError, match=r"cannot write in folder .* \(Permission denied\)"):
         simulate.check_output_folder(made, "--out")
+
+
+def test_commands_refuse_an_empty_output_name_before_they_start(capsys, monkeypatch, tmp_path):
+    """An empty --save/--out/--report was read as "not given": the run went ahead writing
+    nothing, or (reproduce --report, sweep --out) wrote into the current folder."""
+    import quad_env.benchmark
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("the command started although its output name was empty")
+
+    monkeypatch.setattr(quad_env.benchmark, "run_benchmarks", refuse)
+    monkeypatch.chdir(tmp_path)
+    for argv, option in ((["bench", "--quick", "--save", ""], "--save"),
+                         (["reproduce", "--quick", "--report", ""], "--report"),
+                         (["sweep", "--out", "", "--seeds", "0", "--timesteps", "100"], "--out"),
+                         (["train", "--out", "", "--timesteps", "100", "--no-progress"], "--out")):
+        rc, out, err = run_cli(capsys, *argv)
+        assert rc == 2 and err.count("\n") == 1 and f"error: {option}: empty" in err, (argv, err)
+    assert list(tmp_path.iterdir()) == []  # nothing written, no folder made
+
+
+def test_refused_input_leaves_no_folder_of_another_option_behind(capsys, tmp_path):
+    """reproduce made --out's folder, then refused --report; montecarlo made --out and started
+    Ray, then refused --threads beyond the local CPUs."""
+    rc, _, err = run_cli(capsys, "reproduce", "--quick", "--out", str(tmp_path / "new" / "figures"),
+                         "--report", "/proc/report.md")
+    assert rc == 2 and "--report" in err and not (tmp_path / "new").exists()
+    pytest.importorskip("ray")
+    rc, _, err = run_cli(capsys, "montecarlo", "--threads", "4096", "--episodes", "4", "--seed", "0",
+                         "--out", str(tmp_path / "mc"))
+    assert rc == 2 and "--threads 4096 is more than the" in err and not (tmp_path / "mc").exists()
 
 
 def test_bench_refuses_a_save_path_it_cannot_write_before_it_measures(capsys, monkeypatch, tmp_path):

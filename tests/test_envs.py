@@ -179,6 +179,23 @@ def test_reset_draws_only_from_np_random():
 # --------------------------------------------------------------------------------------
 # Zero residual reproduces the simulator
 # --------------------------------------------------------------------------------------
+def _all_finite(value) -> bool:
+    return bool(np.all(np.isfinite(np.asarray(value, dtype=np.float64))))
+
+
+def test_an_expert_law_that_overflows_ends_the_episode_and_no_inf_leaks_out():
+    """FTRZNN's exp(|s|^k6) overflows from a fast initial state inside the safe box and the
+    divergence limit: its command is treated as a singular G's (zeroed, the episode ends as
+    diverged at the step that meets it), so the reset's and the step's outputs stay finite."""
+    env = make("QuadTrackingResidual-v0", expert="ftrznn", initial_state=[0, 9e5] + [0] * 10,
+               safe_box={"position": 1e7, "speed": 1e7})
+    obs, info = env.reset(seed=0)
+    assert _all_finite(obs) and all(_all_finite(v) for k, v in info.items() if k != "reference")
+    obs, reward, terminated, truncated, info = env.step(np.zeros(6))
+    assert terminated and not truncated and info["diverged"]
+    assert _all_finite(obs) and _all_finite(reward) and all(_all_finite(v) for v in info.values())
+
+
 @pytest.mark.parametrize("expert, disturbance, substeps, reference, discretization", [
     ("arptnsmc", "hybrid", 1, "butterfly", "explicit"),
     ("cntsmc", "sine", 2, "lissajous", "explicit"),
@@ -557,6 +574,26 @@ def test_inverse_normal_cdf_accuracy():
 def test_bad_keywords_raise_value_error(kwargs, match):
     with pytest.raises(ValueError, match=match):
         make_env_params(False, kwargs)
+
+
+@pytest.mark.parametrize("residual, kwargs, match", [
+    # values of the wrong type: a ValueError that names the keyword (they were TypeErrors, or
+    # ValueErrors that did not say which keyword)
+    (False, dict(disturbance={"a": 1}), "^disturbance: cannot make a disturbance from dict"),
+    (False, dict(disturbance="random-hybrid", disturbance_ranges=[1, 2]), "^disturbance_ranges must be a dict"),
+    (True, dict(expert_kwargs=[1]), "^expert_kwargs must be a dict"),
+    (False, dict(sensor_noise={"a": 1}), "^sensor_noise must be numbers"),
+    (False, dict(sensor_noise=["a"] * 4), "^sensor_noise must be numbers"),
+    (False, dict(preset=["residual-benchmark"]), "^unknown preset"),
+    (True, dict(expert="cntsmc", expert_kwargs={"k1": "x"}), "k1 must be a finite number > 0, got 'x'"),
+    (True, dict(expert="cntsmc", expert_kwargs={"eps2": 0}), "eps2 must be a finite number > 0"),  # (ZeroDivisionError)
+    (False, dict(initial_state_order="bogus"), "^initial_state_order must be 'interleaved' or 'grouped'"),
+    (True, dict(preset="rotor-residual-benchmark", dynamics="paper"),
+     "^preset 'rotor-residual-benchmark' is a scenario of the rotor plant"),
+])
+def test_keywords_of_the_wrong_kind_are_named_in_a_value_error(residual, kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        make_env_params(residual, kwargs)
 
 
 def test_preset_residual_benchmark_and_overrides():

@@ -71,6 +71,86 @@ def test_vector_equals_sync_vector_env(env_id, kwargs, keys):
     vec.close()
 
 
+def assert_same_info(sync_info, vec_info, where=""):
+    """The same keys and "_" masks as SyncVectorEnv's info, and the same values where they are set."""
+    assert set(vec_info) == set(sync_info), where
+    for key, value in sync_info.items():
+        if key.startswith("_"):
+            np.testing.assert_array_equal(vec_info[key], value, err_msg=where + key)
+        elif isinstance(value, dict):
+            assert_same_info(value, vec_info[key], where + key + ".")
+        else:
+            for i in np.flatnonzero(sync_info["_" + key]):  # (the single env's plant_scales is a tuple)
+                np.testing.assert_array_equal(np.asarray(vec_info[key][i]), np.asarray(value[i]),
+                                              err_msg=f"{where}{key}[{i}]")
+
+
+@pytest.mark.parametrize("mode", list(AutoresetMode))
+@pytest.mark.parametrize("env_id, kwargs", [
+    ("QuadTrackingResidual-v0", KNOBS),
+    ("QuadTracking-v0", dict(reference="random", initial_state="random", safe_box={"position": 0.45},
+                             sensor_noise=0.01, disturbance="random-hybrid")),
+])
+def test_every_info_entry_and_mask_is_sync_vector_envs_in_every_autoreset_mode(env_id, kwargs, mode):
+    """Every autoreset mode: the same observations, rewards and flags as SyncVectorEnv, and the
+    same info: its keys, its "_" masks and its values where they are set. A drone reset in a
+    step (NextStep: the step after its end; SameStep: the step of its end) has its reset's info
+    there (with ``reference`` and ``plant_scales``), its last step's in ``final_info``; a masked
+    reset's info is set for the drones it reset only."""
+    n, max_steps = 4, 12
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore")
+        sync = gym.make_vec(env_id, num_envs=n, vectorization_mode="sync", max_episode_steps=max_steps,
+                            vector_kwargs=dict(autoreset_mode=mode), **kwargs)
+        vec = gym.make_vec(env_id, num_envs=n, vectorization_mode="vector_entry_point",
+                           max_episode_steps=max_steps, autoreset_mode=mode, **kwargs)
+    assert vec.metadata["autoreset_mode"] == sync.metadata["autoreset_mode"] == mode
+    out_s, out_v = sync.reset(seed=42), vec.reset(seed=42)
+    np.testing.assert_array_equal(out_s[0], out_v[0])
+    assert_same_info(out_s[1], out_v[1], "reset: ")
+    rng = np.random.default_rng(0)
+    resets = 0
+    for step in range(40):
+        actions = rng.uniform(-1, 1, (n, 6)).astype(np.float32)
+        out_s, out_v = sync.step(actions), vec.step(actions)
+        for x, y in zip(out_s[:4], out_v[:4]):
+            np.testing.assert_array_equal(x, y)
+        assert_same_info(out_s[4], out_v[4], f"step {step}: ")
+        done = out_v[2] | out_v[3]
+        resets += int("reference" in out_v[4])
+        if mode == AutoresetMode.DISABLED and done.any():
+            out_s, out_v = (env.reset(options={"reset_mask": done.copy()}) for env in (sync, vec))
+            np.testing.assert_array_equal(out_s[0], out_v[0])
+            assert_same_info(out_s[1], out_v[1], f"masked reset after step {step}: ")
+            resets += 1
+    assert resets >= 3  # drones were reset in several steps
+    sync.close()
+    vec.close()
+
+
+@pytest.mark.parametrize("mode", list(AutoresetMode))
+def test_a_reset_leaves_the_arrays_the_last_step_handed_out_as_they_were(mode):
+    """The step's arrays are the caller's (``DroneBatch.renew_outputs``): a reset after it, of
+    some drones (the Disabled mode's way to go on) or of all, writes new ones."""
+    n = 3
+    vec = QuadTrackingVectorEnv(n, max_episode_steps=4, autoreset_mode=mode)
+    vec.reset(seed=5)
+    for full in (False, True):
+        for _ in range(4):
+            out = vec.step(np.full((n, 6), 0.5))
+        assert out[3].all()  # (every episode truncated at this step)
+        held = [out[0].copy(), out[1].copy(), out[2].copy(), out[3].copy(),
+                {k: np.copy(v) for k, v in out[4].items() if not isinstance(v, dict)}]
+        vec.reset(options=None if full else {"reset_mask": np.array([True, False, True])})
+        for a, b in zip(out[:4], held[:4]):
+            np.testing.assert_array_equal(a, b)
+        for key, value in held[4].items():
+            for a, b in zip(out[4][key], value):  # (final_obs: an object array of observations)
+                np.testing.assert_array_equal(a, b, err_msg=key)
+        if not full:
+            vec.reset()
+
+
 def test_vector_drone_equals_single_env_seeded_seed_plus_i():
     n = 3
     vec = QuadTrackingResidualVectorEnv(n, **DELAY_KNOBS)
@@ -224,6 +304,30 @@ def test_vector_render_rgb_array():
     vec.close()
 
 
+@pytest.mark.parametrize("mode", [AutoresetMode.NEXT_STEP, AutoresetMode.SAME_STEP])
+def test_the_rendered_path_is_drone_0s_current_episode(mode):
+    """The frame draws drone 0's path since its episode began, as a single env's does (its path
+    restarts at the reset), whichever autoreset mode reset it; a video of the frames plays in
+    simulated time (``render_fps``: one frame per control step)."""
+    vec = QuadTrackingVectorEnv(2, render_mode="rgb_array", duration=0.1, autoreset_mode=mode)
+    single = gym.make("QuadTracking-v0", render_mode="rgb_array", duration=0.1)
+    assert vec.metadata["render_fps"] == single.metadata["render_fps"] == 100  # (dt = 0.01 s)
+    assert gym.make("QuadTracking-v0", dt=0.02).metadata["render_fps"] == 50
+    vec.reset(seed=4)
+    single.reset(seed=4)
+    for _ in range(25):
+        vec.step(np.zeros((2, 6)))
+        if mode == AutoresetMode.NEXT_STEP and single.unwrapped._over:
+            single.reset()  # (NextStep: the step after the episode's end resets)
+            continue
+        *_, terminated, truncated, _ = single.step(np.zeros(6))
+        if mode == AutoresetMode.SAME_STEP and (terminated or truncated):
+            single.reset()
+    assert 1 < len(vec._path) < 12  # (an episode of 10 steps)
+    np.testing.assert_array_equal(np.array(vec._path), np.array(single.unwrapped._path))
+    vec.close()
+
+
 # --------------------------------------------------------------------------------------
 # Stable-Baselines3 adapter
 # --------------------------------------------------------------------------------------
@@ -246,13 +350,82 @@ def test_sb3_adapter_semantics():
     np.testing.assert_array_equal(infos[0]["terminal_observation"], o1)
     assert infos[0]["episode"]["l"] == 4
     assert infos[0]["diverged"] is False and "error_norm" not in infos[0]
-    assert venv.get_attr("render_mode") == [None] * 3 and venv.env_is_wrapped(gym.Wrapper) == [False] * 3
+    assert venv.get_attr("render_mode") == [None] * 3
     venv.close()
     full = make_sb3_vec_env("QuadTrackingResidual-v0", num_envs=2, full_info=True)
     full.reset()
     _, _, _, infos = full.step(np.zeros((2, 6), dtype=np.float32))
     assert isinstance(infos[1]["error_norm"], float) and infos[1]["expert_control"].shape == (6,)
     assert infos[1]["TimeLimit.truncated"] is False
+
+
+def test_sb3_adapter_hands_out_a_finished_drones_last_step_info():
+    """SB3's convention (DummyVecEnv): a finished sub-environment's info is its last step's, with
+    ``terminal_observation``; the vector env under the adapter puts that step's info in
+    ``final_info`` and its new episode's in the info."""
+    pytest.importorskip("stable_baselines3")
+    from quad_env.envs.sb3 import make_sb3_vec_env
+
+    venv = make_sb3_vec_env("QuadTracking-v0", num_envs=2, full_info=True)
+    venv.seed(3)
+    venv.reset()
+    single = gym.make("QuadTracking-v0")
+    single.reset(seed=3)
+    action = np.ones((2, 6), dtype=np.float32)
+    for _ in range(1000):
+        _, _, done, infos = venv.step(action)
+        o1, _, terminated, truncated, i1 = single.step(action[0])
+        if done[0]:
+            break
+    assert terminated and not truncated and i1["diverged"]
+    d = infos[0]
+    assert d["diverged"] is True and d["TimeLimit.truncated"] is False
+    np.testing.assert_array_equal(d["terminal_observation"], o1)
+    np.testing.assert_array_equal(d["error"], i1["error"])
+    np.testing.assert_array_equal(d["control"], i1["control"])
+    assert d["error_norm"] == i1["error_norm"]
+    venv.close()
+
+
+def test_sb3_adapter_says_it_monitors_and_acts_on_all_drones_at_once():
+    """env_is_wrapped(Monitor) is what monitor=True makes true (SB3's evaluate_policy then reads
+    the episode records); set_attr / env_method act on the one batched environment, so indices
+    that select only some drones are refused; set_options reaches the vector env's reset."""
+    pytest.importorskip("stable_baselines3")
+    from stable_baselines3.common.monitor import Monitor
+
+    from quad_env.envs.sb3 import make_sb3_vec_env
+
+    venv = make_sb3_vec_env("QuadTracking-v0", num_envs=3, max_episode_steps=4)
+    assert venv.env_is_wrapped(Monitor) == [True] * 3 and venv.env_is_wrapped(Monitor, indices=[1]) == [True]
+    assert venv.env_is_wrapped(gym.wrappers.RecordEpisodeStatistics) == [False] * 3
+    assert make_sb3_vec_env("QuadTracking-v0", num_envs=2, monitor=False).env_is_wrapped(Monitor) == [False] * 2
+    venv.set_attr("label", "all", indices=[0, 1, 2])
+    assert venv.get_attr("label") == ["all"] * 3
+    assert venv.env_method("__getattribute__", "label") == ["all"] * 3
+    with pytest.raises(ValueError, match="select only some"):
+        venv.set_attr("label", "one", indices=[1])
+    with pytest.raises(ValueError, match="select only some"):
+        venv.env_method("__getattribute__", "label", indices=1)
+    assert venv.get_attr("label") == ["all"] * 3
+    # options: drone 1 alone is reset; the others go on with their episodes (and their counts)
+    venv.seed(7)
+    first = venv.reset()
+    for _ in range(2):
+        obs, *_ = venv.step(np.full((3, 6), 0.3, dtype=np.float32))
+    assert not np.array_equal(obs[0], first[0])
+    venv.set_options({"reset_mask": np.array([False, True, False])})
+    venv.seed(7)
+    again = venv.reset()
+    np.testing.assert_array_equal(again[1], first[1])
+    np.testing.assert_array_equal(again[[0, 2]], obs[[0, 2]])
+    for _ in range(2):
+        _, _, done, infos = venv.step(np.zeros((3, 6), dtype=np.float32))
+    assert done.tolist() == [True, False, True] and infos[0]["episode"]["l"] == 4
+    venv.set_options([{"reset_mask": np.array([True, False, False])}, {}, {}])
+    with pytest.raises(ValueError, match="one options dict"):
+        venv.reset()
+    venv.close()
 
 
 def test_sb3_sac_learns_on_adapter_smoke(tmp_path):

@@ -110,6 +110,13 @@ def test_metrics_are_batched_over_drones():
         assert np.allclose(single.chattering[0], m.chattering[i], rtol=1e-13, atol=0)
 
 
+def test_metrics_of_a_run_without_records_are_a_clear_error():
+    with pytest.raises(ValueError, match="no records"):
+        tracking_metrics(np.zeros(0), np.zeros((0, 6)), np.zeros((0, 6)))
+    with pytest.raises(ValueError, match="no records"):
+        tail_mask(np.zeros(0))
+
+
 def test_metrics_refuse_non_finite_records():
     e = np.zeros((200, 6))
     e[5, 0] = np.nan

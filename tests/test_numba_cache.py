@@ -185,3 +185,21 @@ def test_compile_cost_refuses_bad_input_with_status_2(argv, message):
     path = _compile_cost()[1]
     proc = subprocess.run([sys.executable, str(path), *argv], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2 and message in proc.stderr and "Traceback" not in proc.stderr
+
+
+def test_an_index_that_names_a_module_this_process_lacks_is_a_cache_miss(tmp_path):
+    """A kernel compiled for a user's record type pickles the type's module into its index; a
+    process without that module read the index with ModuleNotFoundError, and every command
+    failed until the cache was cleared. Now the index reads as empty (the kernel compiles)."""
+    import pickle
+
+    import numba
+    from numba.core import caching
+
+    index = caching.IndexDataCacheFile(str(tmp_path), "kernel-1", ("stamp", 1))
+    with open(tmp_path / "kernel-1.nbi", "wb") as out:
+        pickle.dump(numba.__version__, out)
+        out.write(b"cquadtrack_user_module_that_is_not_here\nToyRecord\n.")  # (a pickled reference to its class)
+    assert index._load_index() == {}
+    index.save("key", b"data")  # and the next save writes a readable index
+    assert index._load_index() == {"key": "kernel-1.1.nbc"}

@@ -21,6 +21,7 @@ from quad_env.rotors import (
     allocate,
     attitude_from_force,
     body_z_axis,
+    hover_state,
     make_vehicle,
     mixer_lane,
     rotor_state_derivative,
@@ -266,3 +267,29 @@ def test_cli_rotor_json(capsys):
     assert out["dynamics"] == "rotors" and out["vehicle"] == "crazyflie" and out["thrust_to_weight"] == 3.0
     assert out["position_rmse_tail"] < 1e-3 and 0.0 <= out["saturation_share"] <= 1.0
     assert len(out["chattering"]) == 4
+
+
+@pytest.mark.parametrize("call, message", [
+    (lambda v: rotor_state_derivative(np.zeros((2, 12)), np.zeros(4), v), r"^state must have shape \(N, 16\)"),
+    (lambda v: rotor_state_derivative(np.zeros((2, 20)), np.zeros(4), v), r"^state must have shape \(N, 16\)"),
+    (lambda v: rotor_state_derivative(np.zeros((2, 16)), np.zeros((3, 4)), v), r"^command must have shape \(2, 4\)"),
+    (lambda v: rotor_state_derivative(np.zeros((2, 16)), np.zeros(4), v, np.zeros(5)), "^disturbance must"),
+    (lambda v: hover_state(np.zeros((2, 16)), v), r"^state12 must have shape \(N, 12\)"),
+    (lambda v: allocate(np.zeros((2, 3)), v), r"^wrench must have shape \(N, 4\)"),
+])
+def test_the_numpy_helpers_refuse_arrays_of_the_wrong_shape(call, message):
+    """Their compiled kernels do not check indices: a (2, 12) state read past its rows (a
+    segmentation fault with the ideal vehicle), a (2, 3) wrench past its columns."""
+    with pytest.raises(ValueError, match=message):
+        call(make_vehicle(ideal=True))
+
+
+def test_the_registry_takes_a_vehicle_or_its_name_on_the_rotor_plant():
+    by_name = make_controller("cntsmc", dynamics="rotors", vehicle="paper")
+    assert by_name.vehicle == make_vehicle("paper")
+    with pytest.raises(TypeError, match="^vehicle must be a RotorVehicle or a vehicle's name, got int$"):
+        make_controller("cntsmc", dynamics="rotors", vehicle=3)
+    with pytest.raises(ValueError, match="^unknown vehicle 'nope'"):
+        make_controller("geometric", dynamics="rotors", vehicle="nope")
+    with pytest.raises(ValueError, match="takes its nominal model from the vehicle's body"):
+        make_controller("arptnsmc", dynamics="rotors", nominal=model.PAPER_PARAMS)

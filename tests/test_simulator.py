@@ -1,6 +1,9 @@
 """The simulator's loops: the lane-wise ARPTNSMC loop equals the per-drone loop exactly,
 divergence is stopped and reported without NaN, records and shapes."""
 
+from typing import NamedTuple
+
+import numba
 import numpy as np
 import pytest
 
@@ -165,6 +168,74 @@ def test_a_python_controller_that_fails_is_stopped_as_diverged(kind):
         else:
             assert run.status[i] == "ok" and run.steps[i] == 50
     assert np.all(np.isfinite(run.state)) and np.all(np.isfinite(run.control))
+
+
+def test_a_law_that_overflows_stops_its_drone_as_diverged_and_leaves_no_inf_in_the_records():
+    """FTRZNN's exp(|s|^k6) overflows from a fast initial state that is still within the
+    divergence limit: the drone stops as diverged at that step, in the compiled loop as in the
+    loop of a Python controller, bit for bit, and its records stay finite (frozen before it)."""
+    x0 = np.zeros((3, 12))
+    x0[1, 1] = 9e5  # x' of drone 1 (interleaved order): within the 1e6 limit
+    runs = [simulator.simulate(law, "butterfly", None, x0=x0, x0_order="interleaved", duration=0.05, dt=1e-3)
+            for law in (FTRZNN(), _python_controller(FTRZNN()))]
+    for run in runs:
+        assert list(run.status) == ["ok", "diverged", "ok"] and run.steps[1] < 50
+        for field in ("state", "control", "sliding", "final_state"):
+            assert np.all(np.isfinite(getattr(run, field))), field
+    for field in ("state", "control", "sliding", "final_state", "steps", "status"):
+        assert np.array_equal(getattr(runs[0], field), getattr(runs[1], field)), field
+
+
+class _FreeFlightParams(NamedTuple):
+    """The parameter record of a toy plant: a free body on model (5)'s 12 states (no input)."""
+
+    gain: float
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _free_flight_hold(p, U, held, lo, hi):
+    for b in range(lo, hi):
+        held[0, b] = 0.0
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _free_flight_derivative(p, X, U, held, dsrc, q, stage, out, lo, hi):
+    for b in range(lo, hi):
+        for j in range(6):
+            out[j, b] = X[6 + j, b]
+            out[6 + j, b] = p.gain * U[j, b]
+
+
+def test_a_plant_added_by_quad_env_plants_recipe_runs_in_the_simulator():
+    """quad_env.plant's recipe for a new plant: a PlantSpec with its lane kernels, registered;
+    a controller for model (5)'s states and inputs then runs on it (here a free body: with
+    gain 0 it keeps its initial velocity, which RK4 integrates exactly)."""
+    from dataclasses import dataclass
+
+    from controllers.registry import make_controller
+    from quad_env.model import INPUT_NAMES, STATE_NAMES
+    from quad_env.plant import PlantSpec, register_plant
+
+    register_plant(PlantSpec(name="free-flight", record_class=_FreeFlightParams, state_names=STATE_NAMES,
+                             input_names=INPUT_NAMES, held_size=1, hold=_free_flight_hold,
+                             derivative=_free_flight_derivative, description="a free body (tests)"))
+
+    @dataclass(frozen=True)
+    class FreeFlight:
+        gain: float = 0.0
+
+        def record(self):
+            return _FreeFlightParams(self.gain)
+
+    x0 = np.zeros((1, 12))
+    x0[0, 1::2] = [1.0, -0.5, 0.25, 0.0, 0.0, 0.0]  # (interleaved: the velocities)
+    run = simulator.simulate(_python_controller(CNTSMC()), "hover", None, x0=x0, plant=FreeFlight(),
+                             duration=0.5, dt=0.01)
+    assert run.status[0] == "ok" and run.extras == {"dynamics": "free-flight"}
+    np.testing.assert_allclose(run.final_state[0, :3], 0.5 * np.array([1.0, -0.5, 0.25]), rtol=1e-12)
+    with pytest.raises(ValueError, match=r"the free-flight plant \(12 states, 6 inputs\) needs a controller"):
+        simulator.simulate(make_controller("cntsmc", dynamics="rotors"), "hover", None, plant=FreeFlight(),
+                           duration=0.01)
 
 
 def test_an_unregistered_controller_record_is_a_clear_error():

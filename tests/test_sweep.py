@@ -141,6 +141,9 @@ BAD = {
                         "--grid", "gamma=0.9,0.95"],
     "space without optuna": ["--space", "{tmp}/good.yml"],
     "unknown hyperparameter": ["--grid", "learnig_rate=1e-4,1e-3"],
+    # values the trials would refuse once started (the algorithm's constructor, the package's own keys)
+    "a grid value the algorithm refuses": ["--grid", "learning_rate=-1,1e-3"],
+    "a frame stack that is not an integer": ["--hyperparams", "frame_stack=abc"],
     "bad grid": ["--grid", "learning_rate"],
     "seed twice": ["--seeds", "1", "1"],
     "seed in the evaluation range": ["--seeds", "100000"],

@@ -107,7 +107,7 @@ def run(args) -> int:
     peer_python = args.peer_python
     if peer_python is not None and shutil.which(peer_python) is None and not os.access(peer_python, os.X_OK):
         raise UserError(f"--peer-python: {peer_python} is not an executable Python")
-    if args.save:  # before the measurements, which take minutes
+    if args.save is not None:  # before the measurements, which take minutes
         check_writable(args.save, "--save")
     peer = None if peer_python is None else (lambda n: peer_rate(peer_python, n))
     results = run_benchmarks(quick=args.quick, peer=peer)  # the peer right after each batch size
@@ -123,7 +123,7 @@ def run(args) -> int:
         results.update(env)
         results["peak_memory_mb"] = peak_memory_mb()
     results.update(machine_facts())
-    if args.save:
+    if args.save is not None:
         with open(args.save, "w", encoding="utf-8") as handle:
             json.dump(results, handle, indent=1)
             handle.write("\n")

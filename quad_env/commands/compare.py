@@ -103,7 +103,7 @@ def run(args) -> int:
             raise _user_error("--controllers needs at least one name")
         controllers = {name: build_controller(name, discretization=args.discretization, dynamics=dynamics,
                                               vehicle=vehicle) for name in names}
-        out_path = check_plot_path(args.out, "--out") if args.out else None
+        out_path = check_plot_path(args.out, "--out") if args.out is not None else None
 
     from quad_env._warmup import compile_ahead
 
@@ -121,7 +121,8 @@ def run(args) -> int:
         summary.update(run_summary(result, band=args.band, tail_start=args.tail_start))
         summary["wall_seconds"] = float(result.wall_seconds)
         summaries[name] = summary
-    tail_start = args.tail_start if args.tail_start is not None else 0.5 * args.duration
+    duration = next(iter(results.values())).duration  # (the run's: a whole number of control periods)
+    tail_start = args.tail_start if args.tail_start is not None else 0.5 * duration
     if out_path:
         plot_comparison(results, out_path, title=f"{reference.name}, delta = {disturbance.describe()}"
                         + (f" from t = {args.onset:g} s" if args.onset is not None else ""))
@@ -134,7 +135,7 @@ def run(args) -> int:
             "disturbance_description": disturbance.describe(),
             "onset": args.onset,
             "dt": args.dt,
-            "duration": args.duration,
+            "duration": duration,
             "substeps": args.substeps,
             "discretization": args.discretization,
             "divergence_limit": args.divergence_limit,
@@ -146,7 +147,7 @@ def run(args) -> int:
     else:
         print(f"{reference.name}, delta = {disturbance.describe()}"
               + (f" from t = {args.onset:g} s" if args.onset is not None else "")
-              + f", dt = {args.dt:g} s, {args.duration:g} s")
+              + f", dt = {args.dt:g} s, {duration:g} s")
         print(format_table(summaries, tail_start, args.band, rotors=dynamics == "rotors"))
         if out_path:
             print(f"figure written to {out_path}")

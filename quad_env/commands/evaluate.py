@@ -8,9 +8,12 @@ Examples::
     quadtrack evaluate --model runs/residual-sac/best_model.zip --record   # into best_model.json
 
 The environment is the model's (from the JSON beside its zip, written by ``quadtrack train``,
-or ``config.yml`` of its run folder); ``--env-kwargs k=v`` overrides single keyword arguments
-of it. The pure-RL model flies ``QuadTracking-v0`` (its own id) with the same scenario
-keywords and seeds (the expert's keywords dropped, its own action_scale kept). Episode k is
+or ``config.yml`` of its run folder; with several models, that of the first that has one: the
+others with one must agree, one without is flown on it as a plain Stable-Baselines3 model);
+``--env-kwargs k=v`` overrides single keyword arguments of it. The pure-RL model flies
+``QuadTracking-v0`` (its own id) with the same scenario keywords and seeds (the expert's
+keywords dropped, its own action_scale kept). A model whose observations or actions do not fit
+the environment it flies is refused before any episode is flown. Episode k is
 seeded ``seed + k`` with ``seed >= 1000000`` (held out from training). Metrics: see
 :mod:`agents.evaluate` (tail RMSE, tail max error, chattering index averaged over the channels
 of u (six; the four rotor commands on the rotor plant), control effort, diverged share; mean and
@@ -61,6 +64,7 @@ def run(args) -> int:
     from agents.evaluate import (
         PURE_RL_ENV_ID,
         TrainedModel,
+        check_models_fit,
         evaluate_models,
         format_table,
         held_out_seeds,
@@ -92,13 +96,15 @@ def run(args) -> int:
             model, spec, _ = load_pretrained()
             models = [TrainedModel(model, spec.normalizer() if spec else None, None, "pretrained")]
         else:
-            models = []
+            models, spec, described = [], None, None  # (spec: that of the first model that has one)
             for path in args.model:
                 model, spec_i = load_policy(path)
-                if models and (spec_i.env_id, spec_i.env_kwargs) != (spec.env_id, spec.env_kwargs):
-                    raise ValueError(f"{path} was trained on another environment than {args.model[0]}")
-                spec = spec_i
-                models.append(TrainedModel(model, spec.normalizer() if spec else None,
+                if spec is not None and spec_i is not None and \
+                        (spec_i.env_id, spec_i.env_kwargs) != (spec.env_id, spec.env_kwargs):
+                    raise ValueError(f"{path} was trained on another environment than {described}")
+                if spec is None and spec_i is not None:
+                    spec, described = spec_i, path
+                models.append(TrainedModel(model, spec_i.normalizer() if spec_i else None,
                                            _training_seed(path, len(models)), str(path)))
         env_id = args.env or (spec.env_id if spec else "QuadTrackingResidual-v0")
         env_kwargs = dict(spec.env_kwargs) if spec else {}
@@ -110,10 +116,12 @@ def run(args) -> int:
             model, pure_spec = load_policy(path)
             pure.append(TrainedModel(model, pure_spec.normalizer() if pure_spec else None,
                                      _training_seed(path, len(pure)), str(path)))
+        pure_env_id = pure_spec.env_id if pure_spec else PURE_RL_ENV_ID
+        pure_kwargs = pure_rl_env_kwargs(env_id, env_kwargs, pure_spec.env_kwargs if pure_spec else None)
+        check_models_fit(models, env_id, env_kwargs)  # (a model flown on an environment it does not fit)
+        check_models_fit(pure, pure_env_id, pure_kwargs)
     result = evaluate_models(env_id, env_kwargs, models, episodes=args.episodes, seed=args.seed, pure_rl=pure,
-                             pure_rl_env_id=pure_spec.env_id if pure_spec else PURE_RL_ENV_ID,
-                             pure_rl_kwargs=pure_rl_env_kwargs(env_id, env_kwargs,
-                                                               pure_spec.env_kwargs if pure_spec else None),
+                             pure_rl_env_id=pure_env_id, pure_rl_kwargs=pure_kwargs,
                              baselines=tuple(args.baselines), lowpass_alpha=args.lowpass_alpha)
     if args.record:
         from agents.policy import sidecar_path, update_sidecar

@@ -101,6 +101,9 @@ def run(args) -> int:
         env_id, env_kwargs = validate(args)
     with user_input():
         address = check_address(args.address) if args.address else None  # before anything starts
+        local = args.num_cpus or local_cpu_count()
+        if address is None and args.threads is not None and args.threads > local:  # (a cluster's: once it is up)
+            raise UserError(f"--threads {args.threads} is more than the {local} CPUs of the local Ray")
     out = Path(check_output_folder(args.out, "--out"))  # (the last check: refused input creates no folder)
 
     import time

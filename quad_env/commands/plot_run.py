@@ -37,13 +37,15 @@ def run(args) -> int:
         from agents.sweep_plots import plot_sweep_curves
 
         with user_input():
-            out = check_plot_path(args.out or str(Path(args.runs[0]) / "learning_curves.png"), "--out")
+            default = str(Path(args.runs[0]) / "learning_curves.png")
+            out = check_plot_path(default if args.out is None else args.out, "--out")
         path = plot_sweep_curves(args.runs[0], out, title=args.title)
         print(f"wrote {path}")
         return 0
     with user_input():
         read_runs(args.runs, args.labels)
-        out = check_plot_path(args.out or str(Path(args.runs[0]) / "learning_curve.png"), "--out")
+        default = str(Path(args.runs[0]) / "learning_curve.png")
+        out = check_plot_path(default if args.out is None else args.out, "--out")
     path = plot_learning_curves(args.runs, out, labels=args.labels, title=args.title)
     print(f"wrote {path}")
     return 0

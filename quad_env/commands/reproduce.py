@@ -19,6 +19,7 @@ two minutes.
 from __future__ import annotations
 
 import os
+import shutil
 import sys
 
 QUICK_OUT = "reproduce-quick"
@@ -46,9 +47,26 @@ def _check_paths(out_dir: str, report: str) -> None:
 
     if os.path.isdir(report):  # (refused before --out's folder is made)
         raise UserError(f"--report: {report!r} is a folder, not a file")
-    check_output_folder(out_dir, "--out")
-    check_output_folder(os.path.dirname(os.path.abspath(report)), "--report")
-    check_writable(report, "--report")
+    # the folders these checks make, removed again if a later check refuses (refused input
+    # creates nothing): the first missing folder on each path
+    made = [_first_missing(out_dir), _first_missing(os.path.dirname(os.path.abspath(report)))]
+    try:
+        check_output_folder(out_dir, "--out")
+        check_output_folder(os.path.dirname(os.path.abspath(report)), "--report")
+        check_writable(report, "--report")
+    except UserError:
+        for folder in made:
+            if folder is not None and os.path.isdir(folder) and not any(f for _, _, f in os.walk(folder)):
+                shutil.rmtree(folder, ignore_errors=True)
+        raise
+
+
+def _first_missing(path: str) -> str | None:
+    """The outermost folder of ``path`` that does not exist yet (None if it all does)."""
+    path, missing = os.path.abspath(path), None
+    while not os.path.exists(path) and os.path.dirname(path) != path:
+        path, missing = os.path.dirname(path), path
+    return missing
 
 
 def run(args) -> int:
@@ -59,10 +77,10 @@ def run(args) -> int:
 
     if args.out is None and not args.quick:
         args.out = os.path.join("docs", "figures")
-        args.report = args.report or os.path.join("docs", "RESULTS.md")
+        args.report = os.path.join("docs", "RESULTS.md") if args.report is None else args.report
     elif args.out is None:  # quick numbers never land in docs/
         args.out = QUICK_OUT
-        args.report = args.report or os.path.join(QUICK_OUT, "RESULTS.md")
+        args.report = os.path.join(QUICK_OUT, "RESULTS.md") if args.report is None else args.report
     elif args.report is None:
         args.report = os.path.join(args.out, "RESULTS.md")
     _check_paths(args.out, args.report)

@@ -120,7 +120,11 @@ def check_output_folder(path, option: str) -> str:
 
 
 def check_plot_path(path, option: str = "--plot") -> str:
-    """:func:`check_writable` plus a check that matplotlib knows the file's extension."""
+    """:func:`check_writable` plus a check that matplotlib knows the file's extension; a name
+    without one gets ``.png`` (what matplotlib writes then), and that is the path returned."""
+    path = os.fspath(path)
+    if path.strip() and not os.path.splitext(path)[1] and not os.path.isdir(path):
+        path += ".png"
     path = check_writable(path, option)
     ext = os.path.splitext(path)[1].lower().lstrip(".")
     if ext:
@@ -190,8 +194,9 @@ def check_plant(args):
     ratio = 2.5 if args.thrust_to_weight is None else args.thrust_to_weight
     if not (math.isfinite(tau) and tau >= 0):
         raise _user_error(f"--motor-tau must be a finite number >= 0, got {tau:g}")
-    if not (ratio > 1.0):
-        raise _user_error(f"--thrust-to-weight must be > 1 (the rotors must lift the vehicle), got {ratio:g}")
+    if not (1.0 < ratio < math.inf):
+        raise _user_error(f"--thrust-to-weight must be a finite number > 1 (the rotors must lift the vehicle), "
+                          f"got {ratio:g}")
     return dynamics, make_vehicle(args.vehicle or "crazyflie", tau, ratio)
 
 
@@ -214,11 +219,18 @@ def check_scenario(args):
     if args.duration / args.dt * args.substeps > MAX_STEPS:
         raise _user_error(f"--duration / --dt x --substeps = {args.duration / args.dt * args.substeps:.3g} "
                           f"plant steps is more than the {MAX_STEPS:.0e} one run may record")
-    if args.tail_start is not None and not (0.0 <= args.tail_start < args.duration):
-        raise _user_error(f"--tail-start must lie in [0, duration = {args.duration:g}), "
-                          f"got {args.tail_start:g}")
+    n_steps = int(round(args.duration / args.dt))
+    last = (n_steps - 1) * args.dt  # (the last control instant: the tail's metrics need one sample)
+    if args.tail_start is not None and not (0.0 <= args.tail_start <= last):
+        raise _user_error(f"--tail-start must lie in [0, {last:g}] (the last control instant of "
+                          f"--duration {args.duration:g} s), got {args.tail_start:g}")
     reference = make_reference(args.trajectory)
     disturbance = make_disturbance(args.disturbance, onset=args.onset)
+    # an expression of t that is not finite somewhere on the run's time grid (1/t, log(t)) is
+    # refused here, as one that is not finite at all is when it is parsed
+    from quad_env.simulator import disturbance_table
+
+    disturbance_table(disturbance, n_steps, args.dt, args.substeps)
     x0 = parse_x0(args.x0)
     if x0 is not None:
         initial_state_from_order(x0, args.x0_order)  # raises on a bad order
@@ -429,8 +441,8 @@ def run(args) -> int:
         check_positive(args.band, "--band")
         controller = build_controller(args.controller, tp=args.tp, c3=args.c3, discretization=args.discretization,
                                       dynamics=dynamics, vehicle=vehicle)
-        save_path = check_writable(args.save, "--save") if args.save else None
-        plot_path = check_plot_path(args.plot) if args.plot else None
+        save_path = check_writable(args.save, "--save") if args.save is not None else None
+        plot_path = check_plot_path(args.plot) if args.plot is not None else None
 
     # ---- the run ----------------------------------------------------------------------
     result = simulate(controller, reference, disturbance, x0=None if x0 is None else np.asarray(x0),

@@ -134,6 +134,8 @@ def run(args) -> int:
     from quad_env.cli import UserError, user_input
     from quad_env.commands.simulate import check_output_folder
 
+    if not args.out.strip():  # (Path("") is the current folder)
+        raise UserError("--out: empty folder name")
     out = Path(args.out)
     # 1. The whole input, before anything starts.
     with user_input():

@@ -33,6 +33,13 @@ def action_space(params: EnvParams | None = None) -> spaces.Box:
     return spaces.Box(-1.0, 1.0, shape=(n,), dtype=np.float32)
 
 
+def frames_per_second(dt: float) -> float:
+    """``metadata["render_fps"]``: one frame per control step of ``dt`` seconds, so that a video of
+    the frames (``gymnasium.wrappers.RecordVideo``) plays in simulated time (an int where 1/dt is one)."""
+    fps = 1.0 / float(dt)
+    return int(round(fps)) if abs(fps - round(fps)) < 1e-9 * fps else fps
+
+
 def check_action(action, shape: tuple, name: str = "action") -> np.ndarray:
     """The action as float64 (the kernel clips it to [-1, 1]); ValueError for a wrong shape or a
     non-finite entry. ``shape`` (k,) is one drone's, (N, k) a vector env's (``name`` "actions"),
@@ -82,6 +89,7 @@ class QuadEnvBase(Snapshot, gym.Env):
             raise ValueError(f"render_mode must be None, 'human' or 'rgb_array', got {render_mode!r}")
         self.render_mode = render_mode
         self.params = make_env_params(self.residual, kwargs)
+        self.metadata = dict(type(self).metadata, render_fps=frames_per_second(self.params.dt))
         self._batch = DroneBatch(self.params, 1, parallel=False)
         self.observation_space = observation_space(self.params)
         self.action_space = action_space(self.params)

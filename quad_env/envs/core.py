@@ -191,7 +191,10 @@ def _scale_range(name: str, value, *, zero_ok: bool = False) -> tuple[float, flo
 def _sensor_noise(value) -> tuple:
     if value is None:
         return (0.0,) * 12
-    arr = np.asarray(value, dtype=np.float64) if not isinstance(value, str) else None
+    try:
+        arr = None if isinstance(value, (str, dict)) else np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        arr = None
     if arr is None:
         raise _err(f"sensor_noise must be numbers, got {value!r}")
     if arr.ndim == 0:
@@ -359,6 +362,8 @@ def _expert(spec, kwargs, tp, nominal, vehicle=None):
         return spec
     if not isinstance(spec, str):
         raise _err(f"expert must be a controller name or a Controller, got {spec!r}")
+    if kwargs is not None and not isinstance(kwargs, dict):
+        raise _err(f"expert_kwargs must be a dict of the expert's parameters, got {kwargs!r}")
     kw = dict(kwargs or {})
     key = spec.strip().lower().replace("_", "-")
     if key.startswith("arptnsmc"):
@@ -392,6 +397,8 @@ def _surface(expert, tp) -> tuple:
 def _initial_state(spec, order) -> Any:
     from quad_env.references import initial_state_from_order
 
+    if not isinstance(order, str) or order.strip().lower() not in ("interleaved", "grouped"):
+        raise _err(f"initial_state_order must be 'interleaved' or 'grouped', got {order!r}")
     if isinstance(spec, str):
         key = spec.strip().lower()
         if key not in ("paper", "random"):
@@ -406,6 +413,9 @@ def _initial_state(spec, order) -> Any:
 def _disturbance(spec, onset, ranges):
     from quad_env.disturbances import make_disturbance, sample_hybrid_disturbance
 
+    if ranges is not None and not isinstance(ranges, dict):
+        raise _err(f"disturbance_ranges must be a dict with keys among {', '.join(HYBRID_RANGE_KEYS)}, "
+                   f"got {ranges!r}")
     if isinstance(spec, str) and spec.strip().lower().replace("_", "-") == RANDOM_HYBRID:
         r = dict(ranges or {})
         unknown = [k for k in r if k not in HYBRID_RANGE_KEYS]
@@ -416,7 +426,10 @@ def _disturbance(spec, onset, ranges):
         return None, True, tuple(sorted(r.items()))
     if ranges:
         raise _err("disturbance_ranges applies to disturbance='random-hybrid' only")
-    return make_disturbance(spec, onset=onset), False, ()
+    try:
+        return make_disturbance(spec, onset=onset), False, ()
+    except TypeError as exc:  # (a spec of an unsupported type: the user's keyword)
+        raise _err(f"disturbance: {exc}; give a number, a name, an expression of t or 6 of those") from None
 
 
 def make_env_params(residual: bool, kwargs: dict | None = None, *, max_episode_steps=None) -> EnvParams:
@@ -432,7 +445,7 @@ def make_env_params(residual: bool, kwargs: dict | None = None, *, max_episode_s
     preset = given.pop("preset", None)
     merged: dict = {}
     if preset is not None:
-        if preset not in PRESETS:
+        if not isinstance(preset, str) or preset not in PRESETS:
             raise _err(f"unknown preset {preset!r}; valid presets: {', '.join(PRESETS)}")
         # QuadTracking-v0 with a residual preset flies the same scenario without the expert
         merged.update({k: v for k, v in PRESETS[preset].items() if residual or k not in RESIDUAL_ONLY})
@@ -465,6 +478,9 @@ def make_env_params(residual: bool, kwargs: dict | None = None, *, max_episode_s
     for k in ("vehicle", "motor_tau", "thrust_to_weight", "delay_compensation", "expert_motor_tau", "action_type",
               "rate_gain", "observe_rotor_commands"):
         if k in merged and not rotors:
+            if k not in given:  # (the preset's)
+                raise _err(f"preset {preset!r} is a scenario of the rotor plant (its {k!r}); "
+                           f"it cannot be flown with dynamics={dynamics!r}")
             raise _err(f"keyword {k!r} applies to dynamics='rotors' only")
     vehicle = None
     motor_tau = (0.0, 0.0)

@@ -56,7 +56,7 @@ from quad_env.envs.core import (
     OBS_SLIDING,
 )
 from quad_env.envs.noise import counter_uniform, inverse_normal_cdf
-from quad_env.lanes import borrowed, copy_lane, lane_range, shifted, zero_lanes
+from quad_env.lanes import LARGEST_FLOAT, borrowed, copy_lane, lane_range, shifted, zero_lanes
 from quad_env.model import SINGULAR_TOLERANCE, input_gain_lane
 from quad_env.parallel import block_done, claim_block, current_call, next_call
 from quad_env.params import PlantParams
@@ -278,7 +278,7 @@ def copy_finite(source, target):
     for i in range(s.shape[0]):
         v = np.float64(s[i])
         t[i] = v
-        bad |= np.int64(not (abs(v) <= 1.7976931348623157e308))  # (an integer "or": the loop vectorises)
+        bad |= np.int64(not (abs(v) <= LARGEST_FLOAT))  # (an integer "or": the loop vectorises)
     return bad == 0
 
 
@@ -832,11 +832,22 @@ def _expert_lanes(data, experts, reset, active, lo, hi):
             copy_lane(est_saved, est, b)
     control_lanes(cp, pn, lanes.meas, scr.reference, est, cfg.dt, scr.expert_u, scr.sliding, scr.singular,
                   scr.terms, lo, hi)
+    # whether each drone's command and sliding variable are finite (a law that overflowed, far
+    # from the reference: treated as a singular G), row by row into the integrator's scratch
+    finite = scr.work.stage[0]
+    for b in range(*lane_range(lo, hi)):
+        finite[b] = 1.0
+    for j in range(6):
+        for b in range(*lane_range(lo, hi)):
+            finite[b] = finite[b] if abs(scr.expert_u[j, b]) <= LARGEST_FLOAT else 0.0  # (NaN too)
+        for b in range(*lane_range(lo, hi)):
+            finite[b] = finite[b] if abs(scr.sliding[j, b]) <= LARGEST_FLOAT else 0.0
     for b in range(lo, hi):  # the (rare) drones whose result is not used
         if not (reset[b] or active[b]) or scr.bad[b]:
             copy_lane(est, est_saved, b)
-        elif scr.singular[b]:
-            copy_lane(est, est_saved, b)
+        elif scr.singular[b] or finite[b] == 0.0:
+            if scr.singular[b]:  # (saved above; an overflowed law's state is zeroed at the reset that follows)
+                copy_lane(est, est_saved, b)
             scr.bad[b] = True
             for j in range(6):
                 lanes.expert_u[j, b] = 0.0

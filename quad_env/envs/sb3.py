@@ -73,13 +73,26 @@ class QuadSB3VecEnv(VecEnv):
 
     # -- VecEnv API ----------------------------------------------------------------------
     def reset(self):
+        """Reset the drones with the seeds of ``seed`` and the options of ``set_options``.
+
+        The vector environment resets with one options dict for all drones (its
+        ``reset_mask`` selects drones), so SB3's per-environment options must all be the same
+        (``set_options(dict)`` makes them so): different ones raise ValueError.
+        """
         seeds = list(self._seeds)
-        obs, info = self.venv.reset(seed=seeds if any(s is not None for s in seeds) else None)
+        options = self._options[0] if self._options else {}
+        for other in self._options[1:]:
+            if other.keys() != options.keys() or not all(np.array_equal(other[k], options[k]) for k in options):
+                raise ValueError("QuadSB3VecEnv resets all drones with one options dict; set_options got "
+                                 "different ones per environment (give one dict)")
+        obs, info = self.venv.reset(seed=seeds if any(s is not None for s in seeds) else None,
+                                    options=dict(options) or None)
+        rows = np.asarray(options["reset_mask"]) if "reset_mask" in options else slice(None)
         self.reset_infos = [{} for _ in range(self.num_envs)]
         self._reset_seeds()
         self._reset_options()
-        self._returns[:] = 0.0
-        self._lengths[:] = 0
+        self._returns[rows] = 0.0
+        self._lengths[rows] = 0
         return obs
 
     def step_async(self, actions: np.ndarray) -> None:
@@ -94,12 +107,15 @@ class QuadSB3VecEnv(VecEnv):
         self._returns += reward
         self._lengths += 1
         infos: list[dict[str, Any]] = [{"TimeLimit.truncated": False} for _ in range(self.num_envs)]
+        # a finished drone's info in the vector env is its new episode's; SB3's is the last step's
+        final_info = info.get("final_info", {})
         if self.full_info:
             keys = [k for k in ("error_norm", "diverged", "error", "control", "expert_control",
                                 "residual_acceleration") if k in info]
             for i, d in enumerate(infos):
+                source = final_info if done[i] else info
                 for key in keys:
-                    value = info[key][i]
+                    value = source[key][i]
                     d[key] = value.copy() if isinstance(value, np.ndarray) else value.item()
         if done.any():
             final_obs = info["final_obs"]
@@ -108,7 +124,7 @@ class QuadSB3VecEnv(VecEnv):
                 d = infos[i]
                 d["TimeLimit.truncated"] = bool(truncated[i] and not terminated[i])
                 d["terminal_observation"] = final_obs[i]
-                d["diverged"] = bool(info["diverged"][i])
+                d["diverged"] = bool(final_info["diverged"][i])
                 if self.monitor:
                     d["episode"] = {"r": float(self._returns[i]), "l": int(self._lengths[i]), "t": elapsed}
             self._returns[done] = 0.0
@@ -123,14 +139,24 @@ class QuadSB3VecEnv(VecEnv):
         return [value for _ in self._get_indices(indices)]
 
     def set_attr(self, attr_name: str, value: Any, indices=None) -> None:
+        """Set the attribute of the one batched environment: ``indices`` must select every drone."""
+        self._check_all_drones(indices, "set_attr")
         setattr(self.venv, attr_name, value)
 
     def env_method(self, method_name: str, *method_args, indices=None, **method_kwargs) -> list:
+        """Call the method of the one batched environment: ``indices`` must select every drone."""
+        self._check_all_drones(indices, "env_method")
         result = getattr(self.venv, method_name)(*method_args, **method_kwargs)
         return [result for _ in self._get_indices(indices)]
 
     def env_is_wrapped(self, wrapper_class, indices=None) -> list:
-        return [False for _ in self._get_indices(indices)]
+        """True for SB3's ``Monitor`` (and its base classes) when ``monitor``: the adapter writes
+        Monitor's ``info["episode"]`` records, which SB3's ``evaluate_policy`` then reads (the
+        raw returns, not VecNormalize's normalised rewards, and without its missing-Monitor warning)."""
+        from stable_baselines3.common.monitor import Monitor
+
+        wrapped = self.monitor and issubclass(Monitor, wrapper_class)
+        return [wrapped for _ in self._get_indices(indices)]
 
     def get_images(self):
         frames = self.venv.render()
@@ -142,6 +168,14 @@ class QuadSB3VecEnv(VecEnv):
         if isinstance(indices, int):
             return [indices]
         return indices
+
+    def _check_all_drones(self, indices, what: str) -> None:
+        """ValueError when ``indices`` select only some drones: the drones are one batched
+        environment, whose attributes and methods are those of all of them."""
+        chosen = {int(i) for i in self._get_indices(indices)}
+        if chosen != set(range(self.num_envs)):
+            raise ValueError(f"QuadSB3VecEnv.{what} acts on the one batched environment of all {self.num_envs} "
+                             f"drones; indices {sorted(chosen)} select only some")
 
 
 def make_sb3_vec_env(env_id: str = "QuadTrackingResidual-v0", num_envs: int = 1, *, monitor: bool = True,

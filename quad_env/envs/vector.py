@@ -22,6 +22,9 @@ Autoreset
 ``terminated = truncated = False``, its action ignored). ``"SameStep"``: a drone whose
 episode ends is reset in the same step; ``infos["final_obs"]`` and ``infos["final_info"]``
 hold its last observation and info. ``"Disabled"``: call ``reset(options={"reset_mask": m})``.
+In every mode a drone reset by a step has its reset's info in that step's info (``reference``
+and ``plant_scales`` included, their masks true for the drones reset), as in ``SyncVectorEnv``;
+a masked reset's ``"_"`` masks are its mask.
 Episodes are truncated after ``duration`` seconds or ``max_episode_steps`` steps
 (``gym.make_vec`` passes the registration's 1000), whichever comes first.
 """
@@ -36,7 +39,7 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
-from quad_env.envs.base import action_space, check_action, observation_space
+from quad_env.envs.base import action_space, check_action, frames_per_second, observation_space
 from quad_env.envs.batch import DroneBatch
 from quad_env.envs.core import make_env_params
 from quad_env.envs.kernels import copy_finite
@@ -74,7 +77,8 @@ class _QuadVectorBase(Snapshot, VectorEnv):
         self.params = make_env_params(self.residual, kwargs, max_episode_steps=max_episode_steps)
         self.batch = DroneBatch(self.params, self.num_envs, parallel=True)
         self.autoreset_mode = _mode(autoreset_mode)
-        self.metadata = {"render_modes": ["rgb_array"], "render_fps": 10, "autoreset_mode": self.autoreset_mode}
+        self.metadata = {"render_modes": ["rgb_array"], "render_fps": frames_per_second(self.params.dt),
+                         "autoreset_mode": self.autoreset_mode}
         self.render_mode = render_mode
         self.single_observation_space = observation_space(self.params)
         self.single_action_space = action_space(self.params)
@@ -88,6 +92,7 @@ class _QuadVectorBase(Snapshot, VectorEnv):
         self._renderer = None
         self._path: list = []
         self._copy_finite: dict = {}
+        self._reference_names = np.array([r.name for r in self.params.references], dtype=object)
 
     # ----------------------------------------------------------------------------------
     @property
@@ -111,9 +116,10 @@ class _QuadVectorBase(Snapshot, VectorEnv):
             ep = b.draw(self._rngs[i])
             b.write_episode(int(i), ep)
 
-    def _infos(self, expert_u: np.ndarray | None, copy: bool = True) -> dict:
+    def _infos(self, expert_u: np.ndarray | None, copy: bool = True, rows: np.ndarray | None = None) -> dict:
         """The info dict of the batch's outputs: copies of them, or (``copy=False``, outputs that
-        :meth:`DroneBatch.renew_outputs` made for this step alone) the arrays themselves."""
+        :meth:`DroneBatch.renew_outputs` made for this step alone) the arrays themselves; the
+        ``"_"`` masks are ``rows`` (a masked reset: the drones it reset), else every drone."""
         b = self.batch
         own = (lambda a: a.copy()) if copy else np.ascontiguousarray  # (the rotor plant's control is a view)
         info = {
@@ -127,9 +133,22 @@ class _QuadVectorBase(Snapshot, VectorEnv):
             info["expert_control"] = expert_u
             info["residual_acceleration"] = own(b.resacc)
         masks = np.ones((len(info), self.num_envs), dtype=np.bool_)  # (one array for the "_" masks: rows of it)
+        if rows is not None:
+            masks[:] = rows
         for key, mask in zip(list(info), masks):
             info["_" + key] = mask
         return info
+
+    def _add_reset_info(self, info: dict, rows: np.ndarray | None) -> None:
+        """Add what a reset's info has beyond a step's (``reference``, ``plant_scales``) to
+        ``info``, for the drones of ``rows`` (all when None) as SyncVectorEnv does: the values of
+        every drone, the ``"_"`` masks true for ``rows``."""
+        b = self.batch
+        info["reference"] = self._reference_names[b.ref_idx]
+        info["plant_scales"] = b.plant_scales.copy()
+        mask = np.ones(self.num_envs, dtype=np.bool_) if rows is None else rows.copy()
+        info["_reference"] = mask
+        info["_plant_scales"] = mask
 
     # ----------------------------------------------------------------------------------
     def reset(self, *, seed: int | list | None = None, options: dict | None = None):
@@ -155,17 +174,16 @@ class _QuadVectorBase(Snapshot, VectorEnv):
                 self._rngs[i], self._seeds[i] = seeding.np_random(seeds[i])
         self._draw(rows)
         b = self.batch
+        if self._started:  # (the last step's outputs were handed out as they are: the reset must not write them)
+            b.renew_outputs(copy=mask is not None)
         b.reset_rows(mask)
         if mask is None:
             self._autoreset[:] = False
         else:
             self._autoreset[mask] = False
         self._started = True
-        info = self._infos(b.uexp.copy() if self.residual else None)
-        info["reference"] = np.array([self.params.references[int(j)].name for j in b.ref_idx], dtype=object)
-        info["plant_scales"] = b.plant_scales.copy()
-        info["_reference"] = np.ones(self.num_envs, dtype=np.bool_)
-        info["_plant_scales"] = np.ones(self.num_envs, dtype=np.bool_)
+        info = self._infos(b.uexp.copy() if self.residual else None, rows=mask)
+        self._add_reset_info(info, mask)
         if self.render_mode is not None and (mask is None or mask[0]):
             self._path = [b.x[0, :3].copy()]
         return b.obs.copy(), info
@@ -210,7 +228,11 @@ class _QuadVectorBase(Snapshot, VectorEnv):
         obs, reward, terminated, truncated = b.obs, b.reward, b.terminated, b.truncated
         infos = self._infos(b.expert_control if self.residual else None, copy=False)
         done = terminated | truncated
+        if mode == AutoresetMode.NEXT_STEP and some_over:  # (the drones reset by this call: their reset's info)
+            self._add_reset_info(infos, reset_mask)
         if self.render_mode is not None:
+            if mode == AutoresetMode.NEXT_STEP and some_over and reset_mask[0]:
+                self._path = []
             self._path.append(b.x[0, :3].copy())
         if mode == AutoresetMode.SAME_STEP and done.any():
             rows = np.flatnonzero(done)
@@ -224,6 +246,16 @@ class _QuadVectorBase(Snapshot, VectorEnv):
             b.renew_outputs(copy=True)  # (the reset writes the done drones' rows; what was handed out keeps the step's)
             b.reset_rows(done)
             obs[done] = b.obs[done]
+            # a done drone's info is its reset's, as in SyncVectorEnv (its last step's: final_info)
+            infos["error"][done] = b.err[done]
+            infos["error_norm"][done] = b.error_norm[done]
+            infos["control"][done] = b.ctrl[done]
+            infos["diverged"][done] = b.diverged[done]
+            infos["time"][done] = b.step_count[done] * self.params.dt
+            if self.residual:
+                infos["expert_control"][done] = b.uexp[done]
+                infos["residual_acceleration"][done] = b.resacc[done]
+            self._add_reset_info(infos, done)
             infos["final_obs"] = final_obs
             infos["_final_obs"] = done.copy()
             infos["final_info"] = final_info
