@@ -81,7 +81,8 @@ ROTOR_RESIDUAL_BENCHMARK = {
     "initial_spread": (0.1, 0.05, 0.05, 0.05),
     "expert": "arptnsmc",
     # The cascade ARPTNSMC, implicit, with slower laws and command filter than the rotor
-    # simulator's (inner T_p = 2, eps_1 = 0.01; outer T_p = 10, eps_1 = 0.05; w_f = 35 rad/s), and
+    # simulator's defaults (there inner T_p = 2, eps_1 = 0.01, outer T_p = 10, eps_1 = 0.05,
+    # w_f = 35 rad/s; here inner 10 and 0.05, outer 40 and 0.1, w_f = 20 rad/s), and
     # acting on the state predicted one period ahead (the action delay): without these it
     # diverges in nearly every episode. docs/RESIDUAL_RL.md has the measurements
     # (scripts/rotor_benchmark_statistics.py).
