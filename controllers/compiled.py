@@ -62,8 +62,10 @@ class CompiledController(Controller):
         x, ref, dt = self._checked(state, reference, dt)
         if reference_next is not None:
             nxt = np.asarray(reference_next, dtype=np.float64)
-            if nxt.shape[-1] not in (12, 18):
-                raise ValueError(f"reference_next must have 12 (or 18) columns, got shape {nxt.shape}")
+            rows = nxt.shape[:-1]  # (a scalar: () too, caught by its ndim)
+            if nxt.ndim == 0 or nxt.shape[-1] not in (12, 18) or rows not in ((), (1,), (x.shape[0],)):
+                raise ValueError(f"reference_next must be (12,) or ({x.shape[0]}, 12) (or 18 columns) for "
+                                 f"{x.shape[0]} drones, got shape {nxt.shape}")
             reference_next = np.broadcast_to(nxt, (x.shape[0], nxt.shape[-1]))
         return self._compute(x, ref, dt, reference_next)
 

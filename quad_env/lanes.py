@@ -40,6 +40,22 @@ def lane_range(lo, hi):
     return np.uint64(lo), np.uint64(hi)
 
 
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def clear_beyond(within, rows, limit, lo, hi):
+    """Set ``within[b] = 0.0`` for each drone b of lo..hi that has an entry of ``rows`` (a lane
+    array, rows by drones) beyond ``limit`` in magnitude or NaN; leave the other drones' values.
+
+    Row by row, so that the loops over drones vectorise; with ``limit = LARGEST_FLOAT`` it
+    clears the drones with a non-finite entry. The kernels' checks of a new state against the
+    divergence limit and of a law's command and sliding variable for overflow
+    (:func:`quad_env.loop.plant_step`, :func:`quad_env.loop.control_step`, the environments'
+    phases) are this pass on a row ``within`` that starts at 1.0.
+    """
+    for j in range(rows.shape[0]):
+        for b in range(*lane_range(lo, hi)):
+            within[b] = within[b] if abs(rows[j, b]) <= limit else 0.0
+
+
 def lane(value, b):
     """``value[b]`` if ``value`` is an array over drones, else ``value`` (a scalar shared by all)."""
     return value[b] if hasattr(value, "shape") else value

@@ -31,7 +31,7 @@ import numba
 import numpy as np
 
 from controllers.kernels import REF_NEXT, REF_ROWS, ControlScratch, control_lanes, model_terms
-from quad_env.lanes import LARGEST_FLOAT, borrowed, lane_range
+from quad_env.lanes import LARGEST_FLOAT, borrowed, clear_beyond, lane_range
 from quad_env.parallel import claim_block
 from quad_env.plant import PlantSpec, RK4Work, SharedDisturbance, advance, rk4_work
 
@@ -150,12 +150,8 @@ def control_step(cp, pn, X, ref_row, ref_next, cst, dt, buf, k, lo, hi):
     finite = buf.work.stage[0]
     for b in range(*lane_range(lo, hi)):
         finite[b] = 1.0
-    for j in range(buf.command.shape[0]):
-        for b in range(*lane_range(lo, hi)):
-            finite[b] = finite[b] if abs(buf.command[j, b]) <= LARGEST_FLOAT else 0.0  # (NaN too)
-    for j in range(buf.sliding.shape[0]):
-        for b in range(*lane_range(lo, hi)):
-            finite[b] = finite[b] if abs(buf.sliding[j, b]) <= LARGEST_FLOAT else 0.0
+    clear_beyond(finite, buf.command, LARGEST_FLOAT, lo, hi)
+    clear_beyond(finite, buf.sliding, LARGEST_FLOAT, lo, hi)
     for b in range(*lane_range(lo, hi)):
         if buf.stopped[b]:
             continue
@@ -205,9 +201,7 @@ def plant_step(pp, X, dsrc, n_sub, h, limit, buf, k, lo, hi):
     within = buf.work.stage[0]
     for b in range(*lane_range(lo, hi)):
         within[b] = 1.0
-    for j in range(n_state):
-        for b in range(*lane_range(lo, hi)):
-            within[b] = within[b] if abs(X[j, b]) <= limit else 0.0  # also catches NaN
+    clear_beyond(within, X, limit, lo, hi)  # (NaN too)
     running = 0
     for b in range(*lane_range(lo, hi)):
         if not buf.stopped[b]:

@@ -54,6 +54,7 @@ __all__ = [
     "PAPER_INITIAL_ATTITUDE",
     "EXTRA_POSITION_OFFSET",
     "STATE_ORDERS",
+    "check_state_order",
     "initial_states_from_order",
     "make_reference",
     "reference_names",
@@ -625,10 +626,12 @@ def make_reference(name_or_reference: str | Reference | type[Reference], **kwarg
 # --------------------------------------------------------------------------- state order
 
 
-def _check_order(order: str) -> str:
-    key = str(order).strip().lower()
+def check_state_order(order, name: str = "order") -> str:
+    """``order`` as one of :data:`STATE_ORDERS` (case and surrounding blanks ignored); a
+    ValueError naming ``name`` (the caller's keyword) for anything else, a non-string included."""
+    key = order.strip().lower() if isinstance(order, str) else None
     if key not in STATE_ORDERS:
-        raise ValueError(f"order must be 'interleaved' or 'grouped', got {order!r}")
+        raise ValueError(f"{name} must be 'interleaved' or 'grouped', got {order!r}")
     return key
 
 
@@ -675,7 +678,7 @@ def initial_state_from_order(values: Sequence[float], order: str = "interleaved"
     -----
     The tracking error of eq. (6) is ε = Γ1 − Γd with Γ1 = state[:6].
     """
-    order = _check_order(order)
+    order = check_state_order(order)
     arr = _check_state(values, "x0")
     if order == "grouped":
         return arr.copy()
@@ -689,7 +692,7 @@ def initial_states_from_order(values, order: str = "interleaved") -> np.ndarray:
     several per cent of a short batch run); a drone with a non-finite entry raises the one-drone error, with
     the drone's index.
     """
-    order = _check_order(order)
+    order = check_state_order(order)
     arr = np.asarray(values, dtype=np.float64)
     if arr.ndim != 2 or arr.shape[1] != 12:
         raise ValueError(f"x0 must have shape (N, 12), got shape {arr.shape}")
@@ -719,7 +722,7 @@ def state_to_order(state: Sequence[float], order: str = "interleaved") -> np.nda
     ValueError
         Unless ``state`` holds exactly 12 finite numbers, or for an unknown order.
     """
-    order = _check_order(order)
+    order = check_state_order(order)
     arr = _check_state(state, "state")
     if order == "grouped":
         return arr.copy()

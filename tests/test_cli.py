@@ -275,6 +275,14 @@ def test_refused_input_leaves_no_folder_of_another_option_behind(capsys, tmp_pat
     assert rc == 2 and "--threads 4096 is more than the" in err and not (tmp_path / "mc").exists()
 
 
+def test_simulate_refuses_one_file_for_both_the_records_and_the_figure(capsys, tmp_path):
+    """--save run.png --plot run.png wrote the records, then the figure over them."""
+    target = tmp_path / "run.png"
+    rc, out, err = run_cli(capsys, "simulate", "--duration", "0.01", "--save", str(target), "--plot", str(target))
+    assert rc == 2 and err.count("\n") == 1 and "--save and --plot name the same file" in err, err
+    assert not target.exists()
+
+
 def test_bench_refuses_a_save_path_it_cannot_write_before_it_measures(capsys, monkeypatch, tmp_path):
     import quad_env.benchmark
 

@@ -188,6 +188,20 @@ def test_interface_errors():
         make_controller("pid")
 
 
+def test_reference_next_of_the_wrong_shape_is_a_value_error_that_names_it():
+    """A scalar or a row count other than 1 or n was an IndexError or numpy's broadcast error."""
+    c = make_controller("arptnsmc", discretization="implicit")
+    c.reset(2)
+    x = np.zeros((2, 12))
+    for bad in (0.0, np.zeros(11), np.zeros((3, 12)), np.zeros((2, 2, 12))):
+        with pytest.raises(ValueError, match="reference_next"):
+            c(x, np.zeros(18), DT, reference_next=bad)
+    c.reset(2)
+    one_row = c(x, np.zeros(18), DT, reference_next=np.zeros((1, 12)))
+    c.reset(2)
+    np.testing.assert_array_equal(one_row, c(x, np.zeros(18), DT, reference_next=np.zeros(12)))
+
+
 def test_paper_defaults():
     a = ARPTNSMC()
     assert (a.tp, a.alpha, a.beta, a.mu, a.eps1) == (2.0, 2.0, 0.2, 16 / math.pi, 0.01)

@@ -292,12 +292,15 @@ def test_sweep_end_to_end_and_resume_after_kill(tmp_path, capsys):
     argv = ["sweep", *TINY, "--seeds", "0", "10", "--grid", "learning_rate=1e-4,1e-3", "--timesteps", "600",
             "--model", "final", "--out", str(out)]
     proc = _quadtrack(*argv, start_new_session=True)
-    deadline = time.monotonic() + 240
+    # the kill comes once a first trial has finished: within 240 s on a quiet 2-core machine, but
+    # a loaded one compiling cold caches once took longer, so the wait allows 600 s
+    deadline = time.monotonic() + 600
     while time.monotonic() < deadline and proc.poll() is None:
         if list(out.glob("trials/*/heldout.json")):
             break
         time.sleep(0.2)
     assert proc.poll() is None, "the sweep ended before it could be killed: " + proc.communicate()[1][-2000:]
+    assert list(out.glob("trials/*/heldout.json")), "no trial finished within the 600 s wait"
     _kill_session(proc)  # kill -9 of the whole command, mid-sweep
     killed_at = time.time()
     finished = {p.parent.name for p in out.glob("trials/*/heldout.json")}

@@ -443,6 +443,9 @@ def run(args) -> int:
                                       dynamics=dynamics, vehicle=vehicle)
         save_path = check_writable(args.save, "--save") if args.save is not None else None
         plot_path = check_plot_path(args.plot) if args.plot is not None else None
+        if save_path and plot_path and os.path.realpath(save_path) == os.path.realpath(plot_path):
+            raise ValueError(f"--save and --plot name the same file, {plot_path}: the figure would overwrite "
+                             "the records")
 
     # ---- the run ----------------------------------------------------------------------
     result = simulate(controller, reference, disturbance, x0=None if x0 is None else np.asarray(x0),

@@ -395,10 +395,9 @@ def _surface(expert, tp) -> tuple:
 
 
 def _initial_state(spec, order) -> Any:
-    from quad_env.references import initial_state_from_order
+    from quad_env.references import check_state_order, initial_state_from_order
 
-    if not isinstance(order, str) or order.strip().lower() not in ("interleaved", "grouped"):
-        raise _err(f"initial_state_order must be 'interleaved' or 'grouped', got {order!r}")
+    order = check_state_order(order, "initial_state_order")
     if isinstance(spec, str):
         key = spec.strip().lower()
         if key not in ("paper", "random"):

@@ -56,7 +56,7 @@ from quad_env.envs.core import (
     OBS_SLIDING,
 )
 from quad_env.envs.noise import counter_uniform, inverse_normal_cdf
-from quad_env.lanes import LARGEST_FLOAT, borrowed, copy_lane, lane_range, shifted, zero_lanes
+from quad_env.lanes import LARGEST_FLOAT, borrowed, clear_beyond, copy_lane, lane_range, shifted, zero_lanes
 from quad_env.model import SINGULAR_TOLERANCE, input_gain_lane
 from quad_env.parallel import block_done, claim_block, current_call, next_call
 from quad_env.params import PlantParams
@@ -651,9 +651,7 @@ def _after_plant(data, reset, active, lo, hi):
     within = scr.work.stage[0]
     for b in range(*lane_range(lo, hi)):
         within[b] = 1.0
-    for j in range(lanes.x.shape[0]):
-        for b in range(*lane_range(lo, hi)):
-            within[b] = within[b] if abs(lanes.x[j, b]) <= cfg.divergence_limit else 0.0  # also catches NaN
+    clear_beyond(within, lanes.x, cfg.divergence_limit, lo, hi)  # (NaN too)
     for b in range(*lane_range(lo, hi)):
         if not _stepped(reset, active, b):
             continue
@@ -837,11 +835,8 @@ def _expert_lanes(data, experts, reset, active, lo, hi):
     finite = scr.work.stage[0]
     for b in range(*lane_range(lo, hi)):
         finite[b] = 1.0
-    for j in range(6):
-        for b in range(*lane_range(lo, hi)):
-            finite[b] = finite[b] if abs(scr.expert_u[j, b]) <= LARGEST_FLOAT else 0.0  # (NaN too)
-        for b in range(*lane_range(lo, hi)):
-            finite[b] = finite[b] if abs(scr.sliding[j, b]) <= LARGEST_FLOAT else 0.0
+    clear_beyond(finite, scr.expert_u, LARGEST_FLOAT, lo, hi)
+    clear_beyond(finite, scr.sliding, LARGEST_FLOAT, lo, hi)
     for b in range(lo, hi):  # the (rare) drones whose result is not used
         if not (reset[b] or active[b]) or scr.bad[b]:
             copy_lane(est, est_saved, b)

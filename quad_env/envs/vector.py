@@ -247,14 +247,10 @@ class _QuadVectorBase(Snapshot, VectorEnv):
             b.reset_rows(done)
             obs[done] = b.obs[done]
             # a done drone's info is its reset's, as in SyncVectorEnv (its last step's: final_info)
-            infos["error"][done] = b.err[done]
-            infos["error_norm"][done] = b.error_norm[done]
-            infos["control"][done] = b.ctrl[done]
-            infos["diverged"][done] = b.diverged[done]
-            infos["time"][done] = b.step_count[done] * self.params.dt
-            if self.residual:
-                infos["expert_control"][done] = b.uexp[done]
-                infos["residual_acceleration"][done] = b.resacc[done]
+            after_reset = self._infos(b.uexp if self.residual else None, copy=False)
+            for key, value in after_reset.items():
+                if not key.startswith("_"):
+                    infos[key][done] = value[done]
             self._add_reset_info(infos, done)
             infos["final_obs"] = final_obs
             infos["_final_obs"] = done.copy()
