@@ -213,13 +213,13 @@ def check_scenario(args):
     check_positive(args.divergence_limit, "--divergence-limit")
     if args.substeps < 1:
         raise _user_error(f"--substeps must be an integer >= 1, got {args.substeps}")
-    if int(round(args.duration / args.dt)) < 2:
+    n_steps = int(round(args.duration / args.dt))  # (the run's control steps: quad_env.simulator.simulate)
+    if n_steps < 2:
         raise _user_error(f"--duration {args.duration:g} s holds fewer than two control periods "
                           f"of --dt {args.dt:g} s")
     if args.duration / args.dt * args.substeps > MAX_STEPS:
         raise _user_error(f"--duration / --dt x --substeps = {args.duration / args.dt * args.substeps:.3g} "
                           f"plant steps is more than the {MAX_STEPS:.0e} one run may record")
-    n_steps = int(round(args.duration / args.dt))
     last = (n_steps - 1) * args.dt  # (the last control instant: the tail's metrics need one sample)
     if args.tail_start is not None and not (0.0 <= args.tail_start <= last):
         raise _user_error(f"--tail-start must lie in [0, {last:g}] (the last control instant of "
