@@ -96,6 +96,10 @@ def _make_callback(config: TrainConfig, out: Path, eval_env, wall_offset: float,
     eval_seeds = [EVAL_SEED_BASE + k for k in range(config.eval_episodes)]
     eval_dt = control_period(eval_env)
 
+    def next_multiple(steps: int, freq: int) -> int:
+        """The first multiple of ``freq`` after ``steps``: when the next evaluation or checkpoint is due."""
+        return (steps // freq + 1) * freq
+
     class RunCallback(BaseCallback):
         def __init__(self):
             super().__init__()
@@ -104,9 +108,13 @@ def _make_callback(config: TrainConfig, out: Path, eval_env, wall_offset: float,
             self.bar = None
             self.started = time.perf_counter()
 
+        def wall_s(self) -> float:
+            """Seconds of training so far, the runs before a resume included."""
+            return wall_offset + time.perf_counter() - self.started
+
         def _on_training_start(self):
-            self.next_eval = (self.num_timesteps // config.eval_freq + 1) * config.eval_freq
-            self.next_checkpoint = (self.num_timesteps // config.checkpoint_freq + 1) * config.checkpoint_freq
+            self.next_eval = next_multiple(self.num_timesteps, config.eval_freq)
+            self.next_checkpoint = next_multiple(self.num_timesteps, config.checkpoint_freq)
             self.bar = tqdm(total=config.timesteps, initial=self.num_timesteps, unit="step",
                             disable=not config.progress, dynamic_ncols=True, desc=f"{config.algo} {config.env_id}")
             if self.num_timesteps == 0:  # the starting point (for a zero-initialised residual: the expert)
@@ -122,11 +130,11 @@ def _make_callback(config: TrainConfig, out: Path, eval_env, wall_offset: float,
             checkpoint = self.num_timesteps >= self.next_checkpoint
             if self.num_timesteps >= self.next_eval:
                 self.evaluate_and_checkpoint(checkpoint)
-                self.next_eval = (self.num_timesteps // config.eval_freq + 1) * config.eval_freq
+                self.next_eval = next_multiple(self.num_timesteps, config.eval_freq)
             elif checkpoint:
-                save_checkpoint(self.model, out, config, wall_offset + time.perf_counter() - self.started, self.best)
+                save_checkpoint(self.model, out, config, self.wall_s(), self.best)
             if checkpoint:
-                self.next_checkpoint = (self.num_timesteps // config.checkpoint_freq + 1) * config.checkpoint_freq
+                self.next_checkpoint = next_multiple(self.num_timesteps, config.checkpoint_freq)
 
         def _on_training_end(self):
             self.bar.update(self.model.num_timesteps - self.bar.n)
@@ -139,7 +147,7 @@ def _make_callback(config: TrainConfig, out: Path, eval_env, wall_offset: float,
             returns = np.array([e.reward for e in episodes])
             stats = summarize(episodes, eval_dt)
             rmse, chattering = stats["rmse"]["mean"], stats["chattering"]["mean"]
-            row = {"steps": int(self.num_timesteps), "wall_s": wall_offset + time.perf_counter() - self.started,
+            row = {"steps": int(self.num_timesteps), "wall_s": self.wall_s(),
                    "return_mean": float(returns.mean()), "return_std": float(returns.std()),
                    "rmse_mean": float("nan") if rmse is None else rmse,
                    "chattering_mean": float("nan") if chattering is None else chattering,
@@ -362,20 +370,19 @@ def train(config: TrainConfig, resume: bool = False, command: str | None = None)
     config.save(out / "config.yml")
 
     # 6. Train until config.timesteps environment steps in all.
-    callback = _make_callback(config, out, eval_env, wall_offset, best)
-    started = time.perf_counter()
+    callback = _make_callback(config, out, eval_env, wall_offset, best)  # (its clock starts here)
     interrupted = False
     try:
         model.learn(total_timesteps=config.timesteps - model.num_timesteps, callback=callback,
                     reset_num_timesteps=checkpoint is None, tb_log_name="run", progress_bar=False)
     except KeyboardInterrupt:
         interrupted = True
-    wall = wall_offset + time.perf_counter() - started
+    wall = callback.wall_s()
 
     # 7. The final evaluation, checkpoint and model (also after Ctrl-C: nothing collected is lost).
     if not interrupted:
         callback.evaluate_and_checkpoint()
-        wall = wall_offset + time.perf_counter() - started
+        wall = callback.wall_s()
         save_policy(model, out / "final_model.zip", spec_of(model, config))
         _write_training_blocks(out, config, int(model.num_timesteps), wall, command)
     else:

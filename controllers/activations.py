@@ -24,13 +24,13 @@ References
 from __future__ import annotations
 
 import math
-import numbers
 from typing import NamedTuple
 
 import numba
 import numpy as np
 from numba.extending import overload
 
+from quad_env.checks import positive_number
 from quad_env.vecmath import fast_asin, fast_asin_below_half, fast_exp, fast_log
 
 # Plain compiled functions with numpy's error model (no zero-division checks), so that the
@@ -40,10 +40,9 @@ jit = numba.njit(cache=True, nogil=True, error_model="numpy")
 
 def check_positive(label: str, value) -> float:
     """``value`` as a float if it is a finite real number > 0; else a one-line ValueError that
-    names the parameter ``label`` (the controllers' check of their parameters)."""
-    if isinstance(value, bool) or not isinstance(value, numbers.Real) or not 0.0 < value < math.inf:
-        raise ValueError(f"{label} must be a finite number > 0, got {value!r}")
-    return float(value)
+    names the parameter ``label`` (the controllers' check of their parameters:
+    :func:`quad_env.checks.positive_number`, which says which types count as numbers)."""
+    return positive_number(label, value)
 
 
 def predefined_time_constant(alpha: float, beta: float) -> float:

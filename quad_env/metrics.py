@@ -28,10 +28,11 @@ chattering index
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass
 
 import numpy as np
+
+from quad_env.checks import positive_number
 
 DEFAULT_BAND = 0.01
 #: Seconds the error must stay in the band, to the end of the run, to count as settled.
@@ -97,8 +98,7 @@ def settled_from(t, outside, hold: float = DEFAULT_HOLD) -> np.ndarray:
 def settling_time(t, error, band: float = DEFAULT_BAND, hold: float = DEFAULT_HOLD) -> np.ndarray:
     """First instant after which max_j |eps_j| <= band to the end, for at least ``hold`` s
     (module docstring); NaN where never. Shape (N,)."""
-    if not 0.0 < band < math.inf:
-        raise ValueError(f"band must be a finite number > 0, got {band!r}")
+    band = positive_number("band", band)
     e = _as_batch(error, "error")
     return settled_from(t, np.max(np.abs(e), axis=2) > band, hold)
 

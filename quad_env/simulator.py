@@ -25,6 +25,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from controllers.base import Controller
+from quad_env.checks import positive_number
 from quad_env.loop import (
     STATUS_DIVERGED,
     block_size,
@@ -122,16 +123,6 @@ class SimulationResult:
                             reference_name=self.reference_name, disturbance=self.disturbance)
 
 
-def _validate_positive(name: str, value) -> float:
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a number, got {value!r}") from None
-    if not (np.isfinite(v) and v > 0):
-        raise ValueError(f"{name} must be a finite number > 0, got {value!r}")
-    return v
-
-
 def disturbance_table(disturbance, n_steps: int, dt: float, substeps: int) -> np.ndarray:
     """delta at the RK4 stage times t_k + q h + {0, h/2, h}: shape (n_steps, substeps, 3, 6).
 
@@ -208,14 +199,14 @@ def simulate(controller: Controller, reference="butterfly", disturbance=None, x0
     from quad_env.disturbances import make_disturbance
     from quad_env.references import make_reference, sample_reference_table
 
-    duration = _validate_positive("duration", duration)
-    dt = _validate_positive("dt", dt)
+    duration = positive_number("duration", duration)
+    dt = positive_number("dt", dt)
     if int(substeps) != substeps or substeps < 1:
         raise ValueError(f"substeps must be an integer >= 1, got {substeps!r}")
     substeps = int(substeps)
     if int(record_every) != record_every or record_every < 0:
         raise ValueError(f"record_every must be an integer >= 0, got {record_every!r}")
-    divergence_limit = _validate_positive("divergence_limit", divergence_limit)
+    divergence_limit = positive_number("divergence_limit", divergence_limit)
     n_steps = int(round(duration / dt))
     if n_steps < 1:
         raise ValueError(f"duration {duration} is shorter than one control period dt = {dt}")

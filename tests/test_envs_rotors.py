@@ -235,7 +235,8 @@ def test_thrust_rates_uses_the_nominal_vehicle():
     ("QuadTracking-v0", dict(dynamics="rotors", action_type="thrust"), "action_type must be one of"),
     ("QuadTracking-v0", dict(action_type="thrust-rates"), "applies to dynamics='rotors' only"),
     ("QuadTracking-v0", dict(dynamics="rotors", rate_gain=10.0), "applies to action_type='thrust-rates' only"),
-    ("QuadTracking-v0", dict(dynamics="rotors", action_type="thrust-rates", rate_gain=-1.0), "rate_gain must be > 0"),
+    ("QuadTracking-v0", dict(dynamics="rotors", action_type="thrust-rates", rate_gain=-1.0),
+     "rate_gain must be a finite number > 0"),
     ("QuadTrackingResidual-v0", dict(dynamics="rotors", action_type="thrust-rates"), "belongs to QuadTracking-v0"),
 ])
 def test_bad_thrust_rates_keywords(env_id, kwargs, match):
@@ -289,7 +290,7 @@ def test_residual_filter_is_a_first_order_low_pass_restarted_per_episode(dynamic
 
 @pytest.mark.parametrize("env_id, value, match", [
     ("QuadTrackingResidual-v0", 1.0, r"residual_filter must be in \[0, 1\)"),
-    ("QuadTrackingResidual-v0", -0.1, "residual_filter must be >= 0"),
+    ("QuadTrackingResidual-v0", -0.1, "residual_filter must be a finite number >= 0"),
     ("QuadTracking-v0", 0.5, "belongs to QuadTrackingResidual-v0"),
 ])
 def test_bad_residual_filter(env_id, value, match):

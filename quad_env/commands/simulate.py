@@ -25,6 +25,7 @@ import re
 
 from controllers.implicit import DISCRETIZATIONS
 from controllers.registry import controller_names
+from quad_env.checks import positive_number, real_number
 from quad_env.cli import UserError, user_input
 
 MAX_STEPS = 2e7  # plant steps of one recorded run (~4 GB of records beyond this)
@@ -138,9 +139,9 @@ def check_plot_path(path, option: str = "--plot") -> str:
 
 
 def check_positive(value, option: str) -> float:
-    if not (math.isfinite(value) and value > 0):
-        raise _user_error(f"{option} must be a finite number > 0, got {value:g}")
-    return float(value)
+    """A numeric option's value, > 0 and finite (:func:`quad_env.checks.positive_number`), or a
+    one-line :class:`UserError`."""
+    return positive_number(option, value, error=_user_error)
 
 
 def _taking(option: str) -> str:
@@ -168,9 +169,7 @@ def build_controller(name: str, tp=None, c3=None, discretization: str = "explici
     if c3 is not None:
         if "c3" not in entry.options:
             raise _user_error(f"--c3 applies to {_taking('c3')} only, not {name}")
-        if not (math.isfinite(c3) and c3 >= 0):
-            raise _user_error(f"--c3 must be a finite number >= 0, got {c3:g}")
-        kwargs["c3"] = float(c3)
+        kwargs["c3"] = real_number("--c3", c3, bound="nonnegative", error=_user_error)
     if discretization != "explicit":
         if "discretization" not in entry.options:
             raise _user_error(f"--discretization applies to {_taking('discretization')}, not {name}")
@@ -192,8 +191,7 @@ def check_plant(args):
 
     tau = 0.02 if args.motor_tau is None else args.motor_tau
     ratio = 2.5 if args.thrust_to_weight is None else args.thrust_to_weight
-    if not (math.isfinite(tau) and tau >= 0):
-        raise _user_error(f"--motor-tau must be a finite number >= 0, got {tau:g}")
+    tau = real_number("--motor-tau", tau, bound="nonnegative", error=_user_error)
     if not (1.0 < ratio < math.inf):
         raise _user_error(f"--thrust-to-weight must be a finite number > 1 (the rotors must lift the vehicle), "
                           f"got {ratio:g}")

@@ -22,6 +22,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from controllers.activations import ActivationParams, activation_params
+from quad_env.checks import real_number
 from quad_env.params import PAPER_PARAMS, QuadrotorParams
 
 REWARD_TERMS = ("alive", "position", "attitude", "velocity", "effort", "smoothness", "divergence", "saturation",
@@ -141,16 +142,9 @@ def _err(message: str) -> ValueError:
 
 
 def _finite(name: str, value, *, positive: bool = False, nonneg: bool = False) -> float:
-    if isinstance(value, bool) or not isinstance(value, (numbers.Real, np.floating, np.integer)):
-        raise _err(f"{name} must be a number, got {value!r}")
-    v = float(value)
-    if not math.isfinite(v):
-        raise _err(f"{name} must be finite, got {value!r}")
-    if positive and v <= 0:
-        raise _err(f"{name} must be > 0, got {value!r}")
-    if nonneg and v < 0:
-        raise _err(f"{name} must be >= 0, got {value!r}")
-    return v
+    """A scalar keyword, by the package's one check (:func:`quad_env.checks.real_number`)."""
+    return real_number(name, value, bound="positive" if positive else ("nonnegative" if nonneg else None),
+                       error=_err)
 
 
 def _vector(name: str, value, n: int, *, positive: bool = False, nonneg: bool = False) -> tuple:

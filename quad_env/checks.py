@@ -1,0 +1,61 @@
+"""The one check of a user's scalar parameter: a finite real number, optionally > 0 or >= 0.
+
+The controllers' parameters (:func:`controllers.activations.check_positive`), the simulator's
+``duration``, ``dt`` and ``divergence_limit``, the environments' keywords
+(:mod:`quad_env.envs.core`), the metrics' ``band`` and the command line's numeric options all
+call :func:`real_number`, so they accept the same values and say the same thing about the rest.
+
+Accepted: a real number (``int``, ``float``, ``fractions.Fraction``, a NumPy integer or
+floating scalar: whatever registers as :class:`numbers.Real`) or a 0-d NumPy array of integer
+or floating dtype. Refused: ``bool`` (a flag, not a number, although Python counts it as an
+int), strings (``"5"`` is text: parse it first), arrays of any other shape, NaN and
+infinities, and values outside the bound asked for.
+"""
+
+from __future__ import annotations
+
+import math
+import numbers
+
+import numpy as np
+
+#: The bounds :func:`real_number` checks, and how its message states them.
+BOUNDS = {None: "", "positive": " > 0", "nonnegative": " >= 0"}
+
+
+def real_number(name: str, value, *, bound: str | None = None, error=ValueError) -> float:
+    """``value`` as a float, if it is a finite real number within ``bound``.
+
+    Parameters
+    ----------
+    name : str
+        The parameter's name as the user wrote it (a keyword, a symbol, a command-line flag):
+        the message starts with it.
+    value
+        What the user passed (the accepted types are in the module docstring).
+    bound : {None, "positive", "nonnegative"}
+        ``"positive"``: > 0; ``"nonnegative"``: >= 0; ``None``: any finite number.
+    error : callable
+        Builds the exception from the message (``ValueError``; the command line passes its
+        user-error type, which exits with status 2 and no traceback).
+
+    Raises
+    ------
+    error
+        ``"{name} must be a finite number{ > 0| >= 0}, got {value!r}"``, one line, for every
+        refused value.
+    """
+    if bound not in BOUNDS:
+        raise ValueError(f"bound must be one of {list(BOUNDS)}, got {bound!r}")
+    number = isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
+    if isinstance(value, np.ndarray):
+        number = value.ndim == 0 and value.dtype.kind in "iuf"
+    v = float(value) if number else math.nan
+    if not (math.isfinite(v) and (bound != "positive" or v > 0.0) and (bound != "nonnegative" or v >= 0.0)):
+        raise error(f"{name} must be a finite number{BOUNDS[bound]}, got {value!r}")
+    return v
+
+
+def positive_number(name: str, value, *, error=ValueError) -> float:
+    """:func:`real_number` with ``bound="positive"``: a finite real number > 0."""
+    return real_number(name, value, bound="positive", error=error)

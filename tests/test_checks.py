@@ -1,0 +1,87 @@
+"""The package's one check of a scalar parameter (quad_env.checks) and the callers that use it:
+the same values accepted and refused, with the same one-line message, everywhere."""
+
+from fractions import Fraction
+
+import numpy as np
+import pytest
+from hypothesis import given
+from hypothesis import strategies as st
+
+from controllers.activations import activation_params, check_positive
+from quad_env.checks import positive_number, real_number
+from quad_env.cli import UserError
+from quad_env.commands.simulate import check_positive as check_option
+from quad_env.envs.core import make_env_params
+from quad_env.metrics import settling_time
+from quad_env.simulator import simulate
+
+NUMBERS = [3, 2.5, np.float32(0.25), np.float64(1e-300), np.int64(7), np.uint8(4), Fraction(1, 3),
+           np.array(0.5), np.array(2, dtype=np.int32)]
+NOT_NUMBERS = [True, False, np.True_, "5", b"5", None, [1.0], (1.0,), np.array([1.0]), np.zeros((1, 1)),
+               np.array(True), np.array("5"), 1 + 2j, {}]
+NOT_FINITE = [float("nan"), float("inf"), -float("inf"), np.float64("nan"), np.array(np.inf)]
+
+
+@pytest.mark.parametrize("value", NUMBERS, ids=repr)
+def test_numbers_are_accepted_as_floats(value):
+    got = positive_number("x", value)
+    assert type(got) is float and got == float(value)
+
+
+@pytest.mark.parametrize("value", NOT_NUMBERS + NOT_FINITE, ids=repr)
+@pytest.mark.parametrize("bound", [None, "positive", "nonnegative"])
+def test_non_numbers_and_non_finite_values_are_refused_in_one_line(value, bound):
+    with pytest.raises(ValueError) as info:
+        real_number("gain", value, bound=bound)
+    message = str(info.value)
+    assert message.startswith("gain must be a finite number") and "\n" not in message
+    assert message.endswith(f"got {value!r}")
+
+
+@given(st.floats(allow_nan=False, allow_infinity=False))
+def test_the_bounds(v):
+    assert real_number("x", v) == v
+    if v > 0:
+        assert positive_number("x", v) == v
+    else:
+        with pytest.raises(ValueError, match=r"^x must be a finite number > 0, got "):
+            positive_number("x", v)
+    if v >= 0:
+        assert real_number("x", v, bound="nonnegative") == v
+    else:
+        with pytest.raises(ValueError, match=r"^x must be a finite number >= 0, got "):
+            real_number("x", v, bound="nonnegative")
+
+
+def test_the_error_type_is_the_callers():
+    with pytest.raises(UserError, match=r"^--dt must be a finite number > 0, got 0\.0$"):
+        positive_number("--dt", 0.0, error=UserError)
+    with pytest.raises(ValueError, match="bound must be one of"):
+        real_number("x", 1.0, bound="negative")
+
+
+# Each caller: one value every caller refused or accepted differently before the shared check
+# (a string the simulator parsed, a bool the metrics' band took as 1, a 0-d array the
+# controllers and the environments refused).
+def test_callers_refuse_text_and_flags():
+    with pytest.raises(ValueError, match=r"^duration must be a finite number > 0, got '1'$"):
+        simulate(object(), duration="1")
+    with pytest.raises(ValueError, match=r"^band must be a finite number > 0, got True$"):
+        settling_time(np.arange(3) * 0.1, np.zeros((3, 1, 6)), band=True)
+    with pytest.raises(ValueError, match=r"^T_p must be a finite number > 0, got '2'$"):
+        activation_params(tp="2")
+    with pytest.raises(ValueError, match=r"^dt must be a finite number > 0, got True$"):
+        make_env_params(False, {"dt": True})
+    with pytest.raises(UserError, match=r"^--tp \(T_p\) must be a finite number > 0, got -1\.0$"):
+        check_option(-1.0, "--tp (T_p)")
+
+
+def test_callers_accept_numpy_scalars_and_0d_arrays():
+    assert check_positive("mu", np.array(5.0)) == 5.0
+    assert activation_params(tp=np.array(3.0)).tp == 3.0
+    params = make_env_params(False, {"dt": np.array(0.02), "duration": np.float32(0.5)})
+    assert (params.dt, params.duration) == (0.02, 0.5)
+    t = np.arange(200) * 0.01
+    assert np.array_equal(settling_time(t, np.zeros((200, 1, 6)), band=np.array(0.1)),
+                          settling_time(t, np.zeros((200, 1, 6)), band=0.1))
