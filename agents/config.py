@@ -35,6 +35,8 @@ from pathlib import Path
 
 import yaml
 
+from quad_env.checks import positive_number, real_number
+
 ALGORITHMS = ("sac", "td3", "ppo")
 EVAL_SEED_BASE = 100_000
 HELDOUT_SEED_BASE = 1_000_000
@@ -303,10 +305,9 @@ def check_hyperparams(algo: str, hyperparams: dict) -> None:
         raise ValueError(f"gamma must be a number in [0, 1], got {gamma!r}")
     normalize_options(hyperparams.get("normalize"), float(gamma))  # (its keys: VecNormalize's constructor)
     init_std = hyperparams.get("residual_init_std", RESIDUAL_DEFAULTS["residual_init_std"])
-    if init_std is not None and not (_is_number(init_std) and init_std > 0):
-        raise ValueError(f"residual_init_std must be a positive number or null, got {init_std!r}")
-    noise_std = hyperparams.get("warmup_noise_std", RESIDUAL_DEFAULTS["warmup_noise_std"])
-    if not (_is_number(noise_std) and noise_std >= 0):
-        raise ValueError(f"warmup_noise_std must be a non-negative number, got {noise_std!r}")
+    if init_std is not None:  # (null: SB3's own initial std)
+        positive_number("residual_init_std", init_std)
+    real_number("warmup_noise_std", hyperparams.get("warmup_noise_std", RESIDUAL_DEFAULTS["warmup_noise_std"]),
+                bound="nonnegative")
     if hyperparams.get("warmup", "zero") not in ("zero", "uniform"):
         raise ValueError(f"warmup must be 'zero' or 'uniform', got {hyperparams.get('warmup')!r}")

@@ -30,6 +30,7 @@ import math
 import numpy as np
 
 from agents.config import algorithm_kwargs
+from quad_env.checks import positive_number
 
 try:  # the [rl] extra
     import torch
@@ -107,8 +108,7 @@ def zero_init_actor(model) -> None:
 
 def set_initial_std(model, std: float) -> None:
     """Initial exploration std of SAC (log-std head) or PPO (log-std parameter)."""
-    if not (std > 0 and math.isfinite(std)):
-        raise ValueError(f"residual_init_std must be a positive number, got {std!r}")
+    positive_number("residual_init_std", std)
     with torch.no_grad():
         if isinstance(model, SAC):
             head = model.actor.log_std

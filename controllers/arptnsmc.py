@@ -68,6 +68,7 @@ from controllers.implicit import (
     zoh_prediction,
 )
 from controllers.kernels import REF_NEXT, nominal_terms, register_channels
+from quad_env.checks import real_number
 from quad_env.lanes import lane_range
 from quad_env.model import omega_bar_lane
 from quad_env.params import QuadrotorParams
@@ -163,8 +164,8 @@ class ARPTNSMC(CompiledController):
         if discretization == "implicit" and derivative != "designed":
             raise ValueError("the implicit discretization reads chi_2 from the designed flow: "
                              "derivative must be 'designed'")
-        if constant_gain is not None and not (np.isfinite(constant_gain) and constant_gain >= 0):
-            raise ValueError(f"constant gain c3 must be a finite number >= 0, got {constant_gain}")
+        if constant_gain is not None:
+            real_number("constant gain c3", constant_gain, bound="nonnegative")
         if derivative not in DERIVATIVES:
             raise ValueError(f"derivative must be one of {sorted(DERIVATIVES)}, got {derivative!r}")
         super().__init__(nominal)

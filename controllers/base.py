@@ -25,6 +25,7 @@ from typing import ClassVar
 
 import numpy as np
 
+from quad_env.checks import positive_number
 from quad_env.params import PAPER_PARAMS, QuadrotorParams
 
 
@@ -77,9 +78,7 @@ class Controller:
         if x.shape[0] != self.n:
             raise ValueError(f"controller was reset for {self.n} drones, got {x.shape[0]}; call reset(n) first")
         ref = np.ascontiguousarray(np.broadcast_to(np.asarray(reference, dtype=np.float64), (x.shape[0], 18)))
-        if not (np.isfinite(dt) and dt > 0):
-            raise ValueError(f"control period dt must be a finite positive number, got {dt}")
-        return x, ref, float(dt)
+        return x, ref, positive_number("control period dt", dt)
 
     def compute(self, state: np.ndarray, reference: np.ndarray, dt: float) -> np.ndarray:
         """u (n, 6) for contiguous (n, 12) state and (n, 18) reference; sets ``sliding_variable``.

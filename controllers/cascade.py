@@ -63,6 +63,7 @@ from controllers.kernels import (
     register_control,
     registered,
 )
+from quad_env.checks import positive_number, real_number
 from quad_env.lanes import copy_lane, copy_lanes, lane_range
 from quad_env.rotors import ROTOR_STATE_SIZE, RotorVehicle, allocate_lane, attitude_from_force, body_z_axis
 
@@ -136,10 +137,7 @@ DEFAULT_SPEED_TAU = 0.001
 
 
 def check_speed_tau(value) -> float:
-    value = float(value)
-    if not (math.isfinite(value) and value >= 0):
-        raise ValueError(f"rotor-speed feedback time constant must be a finite number >= 0, got {value}")
-    return value
+    return real_number("rotor-speed feedback time constant", value, bound="nonnegative")
 
 
 @jit
@@ -269,8 +267,7 @@ class Cascade(RotorController):
             if not isinstance(law, CompiledController) or isinstance(law, RotorController):
                 raise TypeError("the cascade's laws must be compiled six-channel controllers (ARPTNSMC, CNTSMC, "
                                 "FTRZNN)")
-        if not (math.isfinite(filter_frequency) and filter_frequency > 0):
-            raise ValueError(f"command filter frequency must be a finite number > 0, got {filter_frequency}")
+        positive_number("command filter frequency", filter_frequency)
         if not (0.0 < max_tilt < 0.5 * math.pi):
             raise ValueError(f"max_tilt must lie in (0, pi/2), got {max_tilt}")
         self.outer, self.inner = outer, inner

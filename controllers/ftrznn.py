@@ -32,6 +32,7 @@ from controllers.implicit import (
 )
 from controllers.kernels import REF_NEXT, nominal_terms, register_channels
 from controllers.sliding import SurfaceP3, sliding_p3, surface_p3
+from quad_env.checks import real_number
 from quad_env.lanes import lane_range
 from quad_env.model import omega_bar_lane
 from quad_env.params import QuadrotorParams
@@ -92,8 +93,7 @@ class FTRZNN(CompiledController):
         self.discretization = check_discretization(discretization)
         for label, value in (("eta4", eta4), ("k5", k5), ("k6", k6), ("k7", k7)):
             check_positive(label, value)
-        if not (np.isfinite(k8) and k8 >= 0):
-            raise ValueError(f"k8 must be a finite number >= 0, got {k8}")
+        real_number("k8", k8, bound="nonnegative")
         if not 0 < beta < 1:
             raise ValueError(f"beta must lie in (0, 1), got {beta}")
         super().__init__(nominal)

@@ -52,6 +52,7 @@ from controllers.cascade import (
     speed_commands,
 )
 from controllers.kernels import register_control
+from quad_env.checks import positive_number
 from quad_env.lanes import lane_range
 from quad_env.model import drift_lane
 from quad_env.rotors import RotorVehicle, allocate_lane, attitude_from_force
@@ -106,10 +107,8 @@ class Geometric(RotorController):
         preset = GAINS.get(getattr(vehicle, "name", ""), GAINS["crazyflie"])
         values = {"kx": kx, "kv": kv, "kr": kr, "kw": kw, "filter_frequency": filter_frequency}
         for key, value in values.items():
-            value = preset[key] if value is None else float(value)
-            if not (math.isfinite(value) and value > 0):
-                raise ValueError(f"geometric controller gain {key} must be a finite number > 0, got {value}")
-            setattr(self, key, value)
+            value = preset[key] if value is None else value
+            setattr(self, key, positive_number(f"geometric controller gain {key}", value))
         self.speed_tau = check_speed_tau(speed_tau)
         super().__init__(vehicle)
 

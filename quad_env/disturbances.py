@@ -40,6 +40,8 @@ from typing import Any
 
 import numpy as np
 
+from quad_env.checks import real_number
+
 from .expression import Expression, ExpressionError, parse_expression
 
 __all__ = [
@@ -151,9 +153,7 @@ def _joined(texts: list[str]) -> str:
 
 
 def _check_onset(onset, name: str = "onset") -> float:
-    if not _is_real_number(onset) or not math.isfinite(float(onset)) or float(onset) < 0:
-        raise ValueError(f"{name} must be a finite number of seconds >= 0, got {onset!r}")
-    return float(onset)
+    return real_number(f"{name} [s]", onset, bound="nonnegative")
 
 
 # -------------------------------------------------------------------------- base class
@@ -449,9 +449,7 @@ class OnsetDisturbance(Disturbance):
     def __post_init__(self):
         if not isinstance(self.inner, Disturbance):
             raise TypeError(f"inner must be a Disturbance, got {type(self.inner).__name__}")
-        if not _is_real_number(self.onset_time) or not math.isfinite(self.onset_time):
-            raise ValueError(f"onset_time must be a finite number, got {self.onset_time!r}")
-        object.__setattr__(self, "onset_time", float(self.onset_time))
+        object.__setattr__(self, "onset_time", real_number("onset_time", self.onset_time))
 
     def values(self, t) -> np.ndarray:
         tt = _times(t)

@@ -42,6 +42,7 @@ import numba
 import numpy as np
 from numba.extending import overload
 
+from quad_env.checks import positive_number
 from quad_env.lanes import lane, lane_range
 from quad_env.params import PAPER_PARAMS, PlantParams, QuadrotorParams
 from quad_env.plant import PlantSpec, SharedDisturbance, disturbance_stage, register_plant, rk4_work
@@ -435,8 +436,7 @@ def rk4_step(state, u, h: float, params: QuadrotorParams | None = None, disturba
     callable ``t -> (6,)`` evaluated at 0, h/2 and h (time measured from the step start).
     """
     x = _batch(state, 12, "state")
-    if not (np.isfinite(h) and h > 0):
-        raise ValueError(f"step h must be a finite positive number, got {h}")
+    positive_number("step h", h)
     n = x.shape[0]
     u = np.broadcast_to(_batch(u, 6, "u"), (n, 6))
     if callable(disturbance):

@@ -11,7 +11,7 @@ import dataclasses
 from dataclasses import dataclass
 from typing import NamedTuple
 
-import numpy as np
+from quad_env.checks import real_number
 
 
 class PlantParams(NamedTuple):
@@ -94,14 +94,10 @@ class QuadrotorParams:
         for field in dataclasses.fields(self):
             if field.name == "printed_pitch_row":
                 continue
-            value = getattr(self, field.name)
-            if not np.isfinite(value):
-                raise ValueError(f"quadrotor parameter {field.name} must be finite, got {value}")
-            if field.name in ("mass", "inertia_x", "inertia_y", "inertia_z", "arm_length",
-                              "lift_coefficient", "reverse_moment") and value <= 0:
-                raise ValueError(f"quadrotor parameter {field.name} must be > 0, got {value}")
-            if value < 0:
-                raise ValueError(f"quadrotor parameter {field.name} must be >= 0, got {value}")
+            positive = field.name in ("mass", "inertia_x", "inertia_y", "inertia_z", "arm_length",
+                                      "lift_coefficient", "reverse_moment")
+            real_number(f"quadrotor parameter {field.name}", getattr(self, field.name),
+                        bound="positive" if positive else "nonnegative")
 
     def record(self) -> PlantParams:
         """The :class:`PlantParams` record read by the compiled kernels."""

@@ -41,6 +41,8 @@ from typing import ClassVar
 
 import numpy as np
 
+from quad_env.checks import positive_number, real_number
+
 __all__ = [
     "Reference",
     "Butterfly",
@@ -82,20 +84,11 @@ STATE_ORDERS: tuple[str, str] = ("interleaved", "grouped")
 
 
 def _finite_float(name: str, value: object) -> float:
-    try:
-        out = float(value)  # type: ignore[arg-type]
-    except (TypeError, ValueError):
-        raise ValueError(f"{name} must be a number, got {value!r}") from None
-    if not math.isfinite(out):
-        raise ValueError(f"{name} must be finite, got {out}")
-    return out
+    return real_number(name, value)
 
 
 def _positive_float(name: str, value: object) -> float:
-    out = _finite_float(name, value)
-    if out <= 0.0:
-        raise ValueError(f"{name} must be > 0, got {out}")
-    return out
+    return positive_number(name, value)
 
 
 def _finite_tuple(name: str, value: object, n: int) -> tuple[float, ...]:

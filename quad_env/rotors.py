@@ -64,6 +64,7 @@ from typing import NamedTuple
 import numba
 import numpy as np
 
+from quad_env.checks import real_number
 from quad_env.lanes import lane, lane_range
 from quad_env.model import HALF_SQRT2, STATE_NAMES, drift_numerators
 from quad_env.params import PAPER_PARAMS, PlantParams, QuadrotorParams
@@ -126,8 +127,8 @@ class RotorVehicle:
     thrust_to_weight: float = 2.5
 
     def __post_init__(self) -> None:
-        if not (math.isfinite(self.motor_tau) and self.motor_tau >= 0):
-            raise ValueError(f"motor time constant tau_m must be a finite number >= 0, got {self.motor_tau}")
+        object.__setattr__(self, "motor_tau", real_number("motor time constant tau_m", self.motor_tau,
+                                                          bound="nonnegative"))
         if not (self.thrust_to_weight > 1.0):  # also refuses NaN
             raise ValueError(f"thrust-to-weight ratio must be > 1 (the rotors must lift the vehicle), "
                              f"got {self.thrust_to_weight}")
@@ -181,7 +182,7 @@ def make_vehicle(name: str = "crazyflie", motor_tau: float = 0.02, thrust_to_wei
         raise ValueError(f"unknown vehicle {name!r}; choose one of {', '.join(BODIES)}")
     if ideal:
         motor_tau, thrust_to_weight = 0.0, math.inf
-    return RotorVehicle(key, body or BODIES[key], float(motor_tau), float(thrust_to_weight))
+    return RotorVehicle(key, body or BODIES[key], motor_tau, float(thrust_to_weight))
 
 
 def with_body(vehicle: RotorVehicle, body: QuadrotorParams) -> RotorVehicle:

@@ -9,7 +9,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from controllers.activations import activation_params, check_positive
-from quad_env.checks import positive_number, real_number
+from quad_env.checks import BOUNDS, positive_number, real_number
 from quad_env.cli import UserError
 from quad_env.commands.simulate import check_positive as check_option
 from quad_env.envs.core import make_env_params
@@ -85,3 +85,60 @@ def test_callers_accept_numpy_scalars_and_0d_arrays():
     t = np.arange(200) * 0.01
     assert np.array_equal(settling_time(t, np.zeros((200, 1, 6)), band=np.array(0.1)),
                           settling_time(t, np.zeros((200, 1, 6)), band=0.1))
+
+
+def _every_caller():
+    """(what the message names, bound, a call of one caller with the value) for each caller."""
+    from agents.config import check_hyperparams
+    from controllers.arptnsmc import ARPTNSMC
+    from controllers.cascade import Cascade, check_speed_tau
+    from controllers.ftrznn import FTRZNN
+    from controllers.geometric import Geometric
+    from quad_env.disturbances import OnsetDisturbance, make_disturbance
+    from quad_env.model import rk4_step
+    from quad_env.params import QuadrotorParams
+    from quad_env.references import Butterfly, Circle
+    from quad_env.rotors import make_vehicle
+
+    vehicle = make_vehicle("crazyflie")
+    return [
+        ("quadrotor parameter mass", "positive", lambda v: QuadrotorParams(mass=v)),
+        ("quadrotor parameter gravity", "nonnegative", lambda v: QuadrotorParams(gravity=v)),
+        ("onset [s]", "nonnegative", lambda v: make_disturbance("sine", onset=v)),
+        ("onset_time", None, lambda v: OnsetDisturbance(make_disturbance("sine"), v)),
+        ("period", "positive", lambda v: Butterfly(period=v)),
+        ("radius", None, lambda v: Circle(radius=v)),
+        ("motor time constant tau_m", "nonnegative", lambda v: make_vehicle("crazyflie", motor_tau=v)),
+        ("geometric controller gain kx", "positive", lambda v: Geometric(vehicle, kx=v)),
+        ("constant gain c3", "nonnegative", lambda v: ARPTNSMC(constant_gain=v)),
+        ("k8", "nonnegative", lambda v: FTRZNN(k8=v)),
+        ("rotor-speed feedback time constant", "nonnegative", check_speed_tau),
+        ("command filter frequency", "positive",
+         lambda v: Cascade(ARPTNSMC(nominal=vehicle.body), ARPTNSMC(nominal=vehicle.body), vehicle,
+                           filter_frequency=v)),
+        ("control period dt", "positive", lambda v: ARPTNSMC()(np.zeros(12), np.zeros(18), v)),
+        ("step h", "positive", lambda v: rk4_step(np.zeros(12), np.zeros(6), v)),
+        ("residual_init_std", "positive", lambda v: check_hyperparams("sac", {"residual_init_std": v})),
+        ("warmup_noise_std", "nonnegative", lambda v: check_hyperparams("sac", {"warmup_noise_std": v})),
+    ]
+
+
+CALLERS = 16  #: rows of _every_caller()
+
+
+def test_every_row_of_the_callers_table_is_tested():
+    assert len(_every_caller()) == CALLERS
+
+
+@pytest.mark.parametrize("index", range(CALLERS))
+def test_every_scalar_parameter_is_checked_by_the_one_check(index):
+    # (before the shared check these refused text with numpy's or float()'s own error, took a
+    # bool as 0 or 1, or said "must be > 0" or "a finite positive number" in words of their own)
+    name, bound, call = _every_caller()[index]
+    out_of_bound = {None: [], "positive": [0.0, -1.0], "nonnegative": [-1e-9]}[bound]
+    for value in [True, "1", float("nan"), float("inf"), *out_of_bound]:
+        with pytest.raises(ValueError) as info:
+            call(value)
+        assert str(info.value) == f"{name} must be a finite number{BOUNDS[bound]}, got {value!r}", value
+    call(np.array(0.5))  # a 0-d array is a number
+

@@ -246,18 +246,24 @@ def test_output_folders_are_made_or_refused_with_one_line(tmp_path, monkeypatch)
 
 def test_commands_refuse_an_empty_output_name_before_they_start(capsys, monkeypatch, tmp_path):
     """An empty --save/--out/--report was read as "not given": the run went ahead writing
-    nothing, or (reproduce --report, sweep --out) wrote into the current folder."""
+    nothing, or (reproduce --report, sweep --out) wrote into the current folder; train and
+    montecarlo refused it only after making environments to check the run with."""
+    import agents.montecarlo
+    import agents.train
     import quad_env.benchmark
 
     def refuse(*args, **kwargs):
         raise AssertionError("the command started although its output name was empty")
 
     monkeypatch.setattr(quad_env.benchmark, "run_benchmarks", refuse)
+    monkeypatch.setattr(agents.train, "check_run", refuse)  # (it makes an environment: on a cold cache, a compile)
+    monkeypatch.setattr(agents.montecarlo, "make_chunk_env", refuse)  # (montecarlo's check of each controller)
     monkeypatch.chdir(tmp_path)
     for argv, option in ((["bench", "--quick", "--save", ""], "--save"),
                          (["reproduce", "--quick", "--report", ""], "--report"),
                          (["sweep", "--out", "", "--seeds", "0", "--timesteps", "100"], "--out"),
-                         (["train", "--out", "", "--timesteps", "100", "--no-progress"], "--out")):
+                         (["train", "--out", "", "--timesteps", "100", "--no-progress"], "--out"),
+                         (["montecarlo", "--out", "", "--episodes", "2", "--seed", "0"], "--out")):
         rc, out, err = run_cli(capsys, *argv)
         assert rc == 2 and err.count("\n") == 1 and f"error: {option}: empty" in err, (argv, err)
     assert list(tmp_path.iterdir()) == []  # nothing written, no folder made

@@ -94,8 +94,9 @@ def run(args) -> int:
 
     from agents.cluster import check_address, cluster_cpus, local_cpu_count, ray_session, require
     from quad_env.cli import UserError, user_input
-    from quad_env.commands.simulate import check_output_folder
+    from quad_env.commands.simulate import check_folder_name, check_output_folder
 
+    check_folder_name(args.out, "--out")  # (before validate() makes an environment for each controller)
     with user_input():
         require("ray")
         env_id, env_kwargs = validate(args)

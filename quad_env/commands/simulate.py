@@ -92,6 +92,16 @@ def check_writable(path, option: str) -> str:
     return path
 
 
+def check_folder_name(path, option: str) -> str:
+    """``path`` as a string, unless it is empty (``Path("")`` is the current folder): a one-line
+    :class:`UserError` that a command gives before any other work (:func:`check_output_folder`
+    comes last, and a command's other checks may compile an environment first)."""
+    path = os.fspath(path)
+    if not path.strip():
+        raise _user_error(f"{option}: empty folder name")
+    return path
+
+
 def check_output_folder(path, option: str) -> str:
     """Make sure ``path`` is a folder a command can write in *before* it runs; return it as a string.
 
@@ -101,9 +111,7 @@ def check_output_folder(path, option: str) -> str:
     Shared by every command that writes into a folder (``reproduce``, ``train``, ``sweep``,
     ``montecarlo``); call it last among a command's checks, so that refused input creates nothing.
     """
-    path = os.fspath(path)
-    if not path.strip():
-        raise _user_error(f"{option}: empty folder name")
+    path = check_folder_name(path, option)
     if os.path.exists(path) and not os.path.isdir(path):
         raise _user_error(f"{option}: {path!r} exists and is not a folder")
     try:

@@ -132,11 +132,9 @@ def run(args) -> int:
         write_summary,
     )
     from quad_env.cli import UserError, user_input
-    from quad_env.commands.simulate import check_output_folder
+    from quad_env.commands.simulate import check_folder_name, check_output_folder
 
-    if not args.out.strip():  # (Path("") is the current folder)
-        raise UserError("--out: empty folder name")
-    out = Path(args.out)
+    out = Path(check_folder_name(args.out, "--out"))
     # 1. The whole input, before anything starts.
     with user_input():
         require("ray", "optuna")

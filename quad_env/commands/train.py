@@ -59,7 +59,7 @@ def run(args) -> int:
     from agents.config import TrainConfig, merge_env_kwargs, parse_key_values, resolve_hyperparams
     from agents.train import check_run, train
     from quad_env.cli import UserError, user_input
-    from quad_env.commands.simulate import check_output_folder
+    from quad_env.commands.simulate import check_folder_name, check_output_folder
 
     if args.resume:
         given = [f"--{name.replace('_', '-')}" for name in DEFINITION if getattr(args, name) is not None]
@@ -68,7 +68,8 @@ def run(args) -> int:
     for name, default in DEFINITION.items():
         if getattr(args, name) is None:
             setattr(args, name, default)
-    out = args.out if args.out is not None else f"runs/{args.algo}-{args.env.split(':')[-1]}"
+    out = check_folder_name(args.out if args.out is not None else f"runs/{args.algo}-{args.env.split(':')[-1]}",
+                            "--out")
     with user_input():  # the whole input, before training starts
         if args.resume:
             if not (Path(out) / "config.yml").exists():
