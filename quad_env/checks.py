@@ -1,9 +1,13 @@
 """The one check of a user's scalar parameter: a finite real number, optionally > 0 or >= 0.
 
-The controllers' parameters (:func:`controllers.activations.check_positive`), the simulator's
-``duration``, ``dt`` and ``divergence_limit``, the environments' keywords
-(:mod:`quad_env.envs.core`), the metrics' ``band`` and the command line's numeric options all
-call :func:`real_number`, so they accept the same values and say the same thing about the rest.
+Every check of a scalar parameter in the package calls :func:`real_number`: the controllers'
+gains (:func:`controllers.activations.check_positive`), the plants' parameters
+(:class:`quad_env.params.QuadrotorParams`, tau_m of :class:`quad_env.rotors.RotorVehicle`), the
+references' and disturbances' numbers, the simulator's ``duration``, ``dt`` and
+``divergence_limit``, the environments' keywords (:mod:`quad_env.envs.core`), the metrics'
+``band``, the residual practice's hyperparameters and the command line's numeric options. So
+they accept the same values and say the same thing about the rest. (Checks of other bounds,
+such as a thrust-to-weight ratio > 1 or gamma in [0, 1], and of arrays are their callers' own.)
 
 Accepted: a real number (``int``, ``float``, ``fractions.Fraction``, a NumPy integer or
 floating scalar: whatever registers as :class:`numbers.Real`) or a 0-d NumPy array of integer

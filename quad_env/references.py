@@ -83,14 +83,6 @@ STATE_ORDERS: tuple[str, str] = ("interleaved", "grouped")
 # --------------------------------------------------------------------------- helpers
 
 
-def _finite_float(name: str, value: object) -> float:
-    return real_number(name, value)
-
-
-def _positive_float(name: str, value: object) -> float:
-    return positive_number(name, value)
-
-
 def _finite_tuple(name: str, value: object, n: int) -> tuple[float, ...]:
     try:
         items = tuple(value)  # type: ignore[arg-type]
@@ -98,7 +90,7 @@ def _finite_tuple(name: str, value: object, n: int) -> tuple[float, ...]:
         raise ValueError(f"{name} needs {n} numbers, got {value!r}") from None
     if len(items) != n:
         raise ValueError(f"{name} needs {n} numbers, got {len(items)}")
-    return tuple(_finite_float(f"{name}[{i}]", v) for i, v in enumerate(items))
+    return tuple(real_number(f"{name}[{i}]", v) for i, v in enumerate(items))
 
 
 def _set(obj: object, name: str, value: object) -> None:
@@ -249,10 +241,10 @@ class Butterfly(Reference):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        _set(self, "amplitude", _finite_float("amplitude", self.amplitude))
-        _set(self, "period", _positive_float("period", self.period))
+        _set(self, "amplitude", real_number("amplitude", self.amplitude))
+        _set(self, "period", positive_number("period", self.period))
         _set(self, "center", _finite_tuple("center", self.center, 2))
-        _set(self, "height", _finite_float("height", self.height))
+        _set(self, "height", real_number("height", self.height))
 
     def _translational(self, t):
         a = self.amplitude
@@ -330,7 +322,7 @@ class Lissajous(Reference):
         super().__post_init__()
         for attr in ("amplitude", "frequency", "phase", "center"):
             _set(self, attr, _finite_tuple(attr, getattr(self, attr), 2))
-        _set(self, "height", _finite_float("height", self.height))
+        _set(self, "height", real_number("height", self.height))
 
     def _translational(self, t):
         out_p, out_v, out_a = [], [], []
@@ -427,10 +419,10 @@ class Circle(Reference):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        _set(self, "radius", _finite_float("radius", self.radius))
-        _set(self, "angular_speed", _finite_float("angular_speed", self.angular_speed))
+        _set(self, "radius", real_number("radius", self.radius))
+        _set(self, "angular_speed", real_number("angular_speed", self.angular_speed))
         _set(self, "center", _finite_tuple("center", self.center, 2))
-        _set(self, "height", _finite_float("height", self.height))
+        _set(self, "height", real_number("height", self.height))
 
     def _horizontal(self, t):
         r, w = self.radius, self.angular_speed
@@ -483,10 +475,10 @@ class FigureEight(Reference):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        _set(self, "amplitude", _finite_float("amplitude", self.amplitude))
-        _set(self, "angular_speed", _finite_float("angular_speed", self.angular_speed))
+        _set(self, "amplitude", real_number("amplitude", self.amplitude))
+        _set(self, "angular_speed", real_number("angular_speed", self.angular_speed))
         _set(self, "center", _finite_tuple("center", self.center, 2))
-        _set(self, "height", _finite_float("height", self.height))
+        _set(self, "height", real_number("height", self.height))
 
     def _translational(self, t):
         a, w = self.amplitude, self.angular_speed
@@ -530,7 +522,7 @@ class Helix(Circle):
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        _set(self, "climb_rate", _finite_float("climb_rate", self.climb_rate))
+        _set(self, "climb_rate", real_number("climb_rate", self.climb_rate))
 
     def _translational(self, t):
         (x, y), (dx, dy), (ddx, ddy) = self._horizontal(t)
