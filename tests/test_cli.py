@@ -544,3 +544,23 @@ def test_console_script():
                           text=True, env=env, timeout=300)
     assert good.returncode == 0, good.stderr
     assert SIMULATE_KEYS <= set(json.loads(good.stdout))
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["--episodes", "0"], "episodes must be a positive integer, got 0"),
+    (["--seed", "5"], "evaluation seeds must be >= 1000000"),
+])
+def test_evaluate_refuses_its_seeds_before_it_loads_a_model(capsys, monkeypatch, argv, message):
+    """The held-out seeds were checked after the models had loaded (the rotor set: five)."""
+    import agents.evaluate
+    import agents.policy
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("a model was loaded before the seeds were checked")
+
+    for name in ("load_pretrained", "load_pretrained_rotor"):
+        monkeypatch.setattr(agents.evaluate, name, refuse)
+    monkeypatch.setattr(agents.policy, "load_policy", refuse)
+    for source in (["--pretrained", "rotor"], ["--pretrained", "paper"], ["--model", "any.zip"]):
+        rc, _, err = run_cli(capsys, "evaluate", *source, *argv)
+        assert rc == 2 and err.count("\n") == 1 and message in err, (source, err)

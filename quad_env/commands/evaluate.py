@@ -88,6 +88,7 @@ def run(args) -> int:
         if args.lowpass_alpha is not None and not (0.0 < args.lowpass_alpha <= 1.0):
             raise ValueError(f"--lowpass-alpha must lie in (0, 1], got {args.lowpass_alpha}")
         overrides = parse_key_values(args.env_kwargs, "--env-kwargs")
+        held_out_seeds(args.seed, args.episodes)  # (before the models load: seconds for the rotor set)
         if args.pretrained == "rotor":
             models = []
             for model, spec, seed, path in load_pretrained_rotor():
@@ -110,7 +111,6 @@ def run(args) -> int:
         env_kwargs = dict(spec.env_kwargs) if spec else {}
         env_kwargs.update(overrides)
         check_env_kwargs(env_id, env_kwargs)
-        held_out_seeds(args.seed, args.episodes)
         pure, pure_spec = [], None
         for path in args.pure_rl or []:
             model, pure_spec = load_policy(path)
