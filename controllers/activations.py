@@ -30,7 +30,7 @@ import numba
 import numpy as np
 from numba.extending import overload
 
-from quad_env.checks import positive_number
+from quad_env.checks import positive_number, real_number
 from quad_env.vecmath import fast_asin, fast_asin_below_half, fast_exp, fast_log
 
 # Plain compiled functions with numpy's error model (no zero-division checks), so that the
@@ -99,6 +99,7 @@ def activation_params(tp: float = 2.0, alpha: float = 2.0, beta: float = 0.2, mu
     """The :class:`ActivationParams` of (10)-(12) (paper defaults), validated."""
     for label, value in (("T_p", tp), ("mu", mu), ("eps1", eps1)):
         check_positive(label, value)
+    alpha, beta = real_number("alpha", alpha), real_number("beta", beta)  # (their bounds: below)
     lam = predefined_time_constant(alpha, beta)
     iota1, iota2 = smoothing_coefficients(alpha, beta, eps1)
     form = SquarePower() if float(alpha) == 2.0 else GeneralPower()

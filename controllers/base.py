@@ -54,7 +54,9 @@ class Controller:
     state_name: ClassVar[str] = "state"
 
     def __init__(self, nominal: QuadrotorParams | None = None):
-        self.nominal = nominal or PAPER_PARAMS
+        if nominal is not None and not isinstance(nominal, QuadrotorParams):
+            raise TypeError(f"nominal must be a QuadrotorParams, got {type(nominal).__name__}")
+        self.nominal = PAPER_PARAMS if nominal is None else nominal
         self.n = 1
         self.sliding_variable = np.zeros((1, 6))
 

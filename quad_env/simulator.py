@@ -148,7 +148,10 @@ def prepare_initial_states(x0, reference, order: str = "interleaved") -> np.ndar
 
     if x0 is None:
         return initial_state_from_order(reference.paper_initial_state(), "interleaved")[None, :]
-    a = np.asarray(x0, dtype=np.float64)
+    try:
+        a = np.asarray(x0, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"x0 must be 12 numbers or an (N, 12) array of them, got {x0!r}") from None
     if a.ndim == 1:
         return initial_state_from_order(a, order)[None, :]
     if a.ndim == 2 and a.shape[1] == 12:
@@ -199,6 +202,9 @@ def simulate(controller: Controller, reference="butterfly", disturbance=None, x0
     from quad_env.disturbances import make_disturbance
     from quad_env.references import make_reference, sample_reference_table
 
+    if not isinstance(controller, Controller):
+        raise TypeError(f"controller must be a Controller (controllers.registry.make_controller(name) makes one), "
+                        f"got {type(controller).__name__}")
     duration = positive_number("duration", duration)
     dt = positive_number("dt", dt)
     if int(substeps) != substeps or substeps < 1:
@@ -267,6 +273,9 @@ def _plant_of(controller, plant):
         if plant is None:
             raise ValueError(f"controller {controller.describe()} (dynamics {dynamics!r}) needs its plant: "
                              f"pass plant=")
+    if not callable(getattr(plant, "record", None)):
+        raise TypeError(f"plant must be a registered plant's parameters (QuadrotorParams, a RotorVehicle), "
+                        f"got {type(plant).__name__}")
     spec = spec_of_record(plant.record())
     # a controller runs on the plant of its dynamics, or on another registered plant that has
     # the states it reads and takes the inputs it writes (model (5)'s sizes for the paper's laws)

@@ -9,6 +9,7 @@ from hypothesis import given
 from hypothesis import strategies as st
 
 from controllers.activations import activation_params, check_positive
+from controllers.arptnsmc import ARPTNSMC
 from quad_env.checks import BOUNDS, positive_number, real_number
 from quad_env.cli import UserError
 from quad_env.commands.simulate import check_positive as check_option
@@ -66,7 +67,7 @@ def test_the_error_type_is_the_callers():
 # controllers and the environments refused).
 def test_callers_refuse_text_and_flags():
     with pytest.raises(ValueError, match=r"^duration must be a finite number > 0, got '1'$"):
-        simulate(object(), duration="1")
+        simulate(ARPTNSMC(), duration="1")
     with pytest.raises(ValueError, match=r"^band must be a finite number > 0, got True$"):
         settling_time(np.arange(3) * 0.1, np.zeros((3, 1, 6)), band=True)
     with pytest.raises(ValueError, match=r"^T_p must be a finite number > 0, got '2'$"):
@@ -90,7 +91,6 @@ def test_callers_accept_numpy_scalars_and_0d_arrays():
 def _every_caller():
     """(what the message names, bound, a call of one caller with the value) for each caller."""
     from agents.config import check_hyperparams
-    from controllers.arptnsmc import ARPTNSMC
     from controllers.cascade import Cascade, check_speed_tau
     from controllers.ftrznn import FTRZNN
     from controllers.geometric import Geometric

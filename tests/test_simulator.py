@@ -115,6 +115,22 @@ def test_bad_arguments_are_refused(kwargs, message):
         simulator.simulate(ARPTNSMC(), make_reference("butterfly"), None, **kwargs)
 
 
+def test_arguments_of_the_wrong_kind_are_refused_in_words_that_name_them():
+    # (before: AttributeError "'NoneType' object has no attribute 'reset'"; numpy's "could not
+    # convert string to float"; an AttributeError on .record(); a nominal model of 5 accepted,
+    # failing only at the first call; alpha="2" a TypeError of '<')
+    with pytest.raises(TypeError, match=r"^controller must be a Controller .*, got NoneType$"):
+        simulator.simulate(None, "butterfly", None, duration=0.01)
+    with pytest.raises(ValueError, match=r"^x0 must be 12 numbers or an \(N, 12\) array of them, got 'abc'$"):
+        simulator.simulate(ARPTNSMC(), "butterfly", None, x0="abc", duration=0.01)
+    with pytest.raises(TypeError, match=r"^plant must be a registered plant's parameters .*, got int$"):
+        simulator.simulate(ARPTNSMC(), "butterfly", None, plant=5, duration=0.01)
+    with pytest.raises(TypeError, match=r"^nominal must be a QuadrotorParams, got int$"):
+        ARPTNSMC(nominal=5)
+    with pytest.raises(ValueError, match=r"^alpha must be a finite number, got '2'$"):
+        ARPTNSMC(alpha="2")
+
+
 def _python_controller(inner, fault=None):
     """A controller written in Python (not compiled) that calls ``inner`` each step; ``fault``
     (step, drone, kind) makes one command non-finite or the whole answer the wrong shape."""
