@@ -54,7 +54,10 @@ def real_number(name: str, value, *, bound: str | None = None, error=ValueError)
     number = isinstance(value, numbers.Real) and not isinstance(value, (bool, np.bool_))
     if isinstance(value, np.ndarray):
         number = value.ndim == 0 and value.dtype.kind in "iuf"
-    v = float(value) if number else math.nan
+    try:
+        v = float(value) if number else math.nan
+    except OverflowError:  # (an int or a Fraction beyond the floats)
+        v = math.inf
     if not (math.isfinite(v) and (bound != "positive" or v > 0.0) and (bound != "nonnegative" or v >= 0.0)):
         raise error(f"{name} must be a finite number{BOUNDS[bound]}, got {value!r}")
     return v

@@ -21,7 +21,8 @@ NUMBERS = [3, 2.5, np.float32(0.25), np.float64(1e-300), np.int64(7), np.uint8(4
            np.array(0.5), np.array(2, dtype=np.int32)]
 NOT_NUMBERS = [True, False, np.True_, "5", b"5", None, [1.0], (1.0,), np.array([1.0]), np.zeros((1, 1)),
                np.array(True), np.array("5"), 1 + 2j, {}]
-NOT_FINITE = [float("nan"), float("inf"), -float("inf"), np.float64("nan"), np.array(np.inf)]
+NOT_FINITE = [float("nan"), float("inf"), -float("inf"), np.float64("nan"), np.array(np.inf), 10**400,
+              Fraction(-(10**400), 3)]
 
 
 @pytest.mark.parametrize("value", NUMBERS, ids=repr)
