@@ -16,6 +16,7 @@ import os
 
 import matplotlib
 import numpy as np
+import pytest
 from hypothesis import HealthCheck, settings
 
 matplotlib.use("Agg")
@@ -26,6 +27,19 @@ settings.register_profile("quadtrack", deadline=None, max_examples=100,
 settings.register_profile("ci", deadline=None, max_examples=200, derandomize=True,
                           suppress_health_check=[HealthCheck.too_slow])
 settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "quadtrack"))
+
+
+@pytest.fixture(autouse=True)
+def _compile_notice_already_given(monkeypatch):
+    """Every test starts as if this process had given its one compile notice (the CLI's first-run
+    line or the environments' compile line, quad_env._numba_cache.notice). Otherwise the notice
+    lands in the stderr of whichever test compiles first: which test that is depends on the order
+    the tests run in and on what the cache holds, and the command tests that count stderr's lines
+    (a refusal is one line) failed when run alone on an empty cache. tests/test_numba_cache.py
+    tests the notice itself and resets this."""
+    from quad_env import _numba_cache
+
+    monkeypatch.setattr(_numba_cache, "_NOTICE_GIVEN", {"given": True})
 
 
 # --------------------------------------------------------------------------------------
