@@ -43,8 +43,10 @@ class Controller:
 
     Notes
     -----
-    Subclasses set ``name`` (the registry's name) and implement :meth:`compute`;
-    :meth:`__call__` checks the arguments first.
+    Subclasses set ``name`` (the registry's name of their law) and implement :meth:`compute`;
+    :meth:`__call__` checks the arguments first. A registry entry that configures a class
+    (``arptnsmc-const``: ARPTNSMC with a constant gain c3) keeps the class's ``name``;
+    :meth:`describe` says which configuration it is.
     """
 
     name: ClassVar[str] = "controller"

@@ -268,7 +268,7 @@ class Cascade(RotorController):
                 raise TypeError("the cascade's laws must be compiled six-channel controllers (ARPTNSMC, CNTSMC, "
                                 "FTRZNN)")
         positive_number("command filter frequency", filter_frequency)
-        if not (0.0 < max_tilt < 0.5 * math.pi):
+        if not (0.0 < real_number("max_tilt", max_tilt) < 0.5 * math.pi):
             raise ValueError(f"max_tilt must lie in (0, pi/2), got {max_tilt}")
         self.outer, self.inner = outer, inner
         self.filter_frequency = float(filter_frequency)

@@ -94,6 +94,7 @@ class FTRZNN(CompiledController):
         for label, value in (("eta4", eta4), ("k5", k5), ("k6", k6), ("k7", k7)):
             check_positive(label, value)
         real_number("k8", k8, bound="nonnegative")
+        beta = real_number("beta", beta)
         if not 0 < beta < 1:
             raise ValueError(f"beta must lie in (0, 1), got {beta}")
         super().__init__(nominal)

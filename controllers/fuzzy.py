@@ -32,6 +32,7 @@ import numba
 import numpy as np
 from numba.extending import overload
 
+from quad_env.checks import positive_number
 from quad_env.vecmath import fast_exp
 
 # Rule q (0-based) reads "chi_1 is CHI1_SET[q] and chi_2 is CHI2_SET[q]", in the paper's
@@ -124,18 +125,28 @@ class FuzzyGainConfig:
     rule_base_2: tuple = field(default=PAPER_RULE_BASE_2)
 
     def __post_init__(self) -> None:
+        # every field is stored as floats and tuples of them, whatever sequence or array it came
+        # as, so that the record is hashable and compares by value
+        def numbers_of(name, shape):
+            raw = np.asarray(getattr(self, name))
+            if raw.dtype.kind not in "iuf" or raw.shape != shape or not np.all(np.isfinite(raw)):
+                return None
+            return raw.astype(np.float64)
+
         for name, n in (("chi1_centers", 4), ("chi1_widths", 4), ("chi2_centers", 3), ("chi2_widths", 3)):
-            values = np.asarray(getattr(self, name), dtype=float)
-            if values.shape != (n,) or not np.all(np.isfinite(values)):
+            values = numbers_of(name, (n,))
+            if values is None:
                 raise ValueError(f"fuzzy {name} needs {n} finite numbers, got {getattr(self, name)!r}")
-        if np.any(np.asarray(self.chi1_widths) <= 0) or np.any(np.asarray(self.chi2_widths) <= 0):
+            object.__setattr__(self, name, tuple(float(v) for v in values))
+        if min(self.chi1_widths) <= 0 or min(self.chi2_widths) <= 0:
             raise ValueError("fuzzy membership widths must be > 0")
-        if not (self.chi1_max > 0 and self.chi2_max > 0):
-            raise ValueError("fuzzy universes chi1_max and chi2_max must be > 0")
+        for name in ("chi1_max", "chi2_max"):
+            object.__setattr__(self, name, positive_number(f"fuzzy universe {name}", getattr(self, name)))
         for name in ("rule_base_1", "rule_base_2"):
-            base = np.asarray(getattr(self, name), dtype=float)
-            if base.shape != (12, 2) or not np.all(np.isfinite(base)) or np.any(base < 0):
+            base = numbers_of(name, (12, 2))
+            if base is None or np.any(base < 0):
                 raise ValueError(f"fuzzy {name} needs 12 pairs (a, b) of finite numbers >= 0")
+            object.__setattr__(self, name, tuple((float(a), float(b)) for a, b in base))
 
     def table(self) -> FuzzyTable:
         """The :class:`FuzzyTable` read by :func:`fuzzy_gain_scalar`."""

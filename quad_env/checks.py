@@ -13,7 +13,8 @@ Accepted: a real number (``int``, ``float``, ``fractions.Fraction``, a NumPy int
 floating scalar: whatever registers as :class:`numbers.Real`) or a 0-d NumPy array of integer
 or floating dtype. Refused: ``bool`` (a flag, not a number, although Python counts it as an
 int), strings (``"5"`` is text: parse it first), arrays of any other shape, NaN and
-infinities, and values outside the bound asked for.
+infinities, and values outside the bound asked for. :func:`whole_number` is the same for a
+count (an integer, or a 0-d array of one; not a bool, not a float).
 """
 
 from __future__ import annotations
@@ -66,3 +67,15 @@ def real_number(name: str, value, *, bound: str | None = None, error=ValueError)
 def positive_number(name: str, value, *, error=ValueError) -> float:
     """:func:`real_number` with ``bound="positive"``: a finite real number > 0."""
     return real_number(name, value, bound="positive", error=error)
+
+
+def whole_number(name: str, value, *, minimum: int = 0, unit: str = "", error=ValueError) -> int:
+    """``value`` as an int, if it is an integer >= ``minimum``: an ``int``, a NumPy integer
+    scalar or a 0-d array of integer dtype (not a ``bool``, not a float, however whole). The
+    message: "``{name} must be an integer >= {minimum}{unit}, got {value!r}``"."""
+    v = value
+    if isinstance(v, np.ndarray) and v.ndim == 0 and v.dtype.kind in "iu":
+        v = v[()]
+    if isinstance(v, (bool, np.bool_)) or not isinstance(v, (int, np.integer)) or v < minimum:
+        raise error(f"{name} must be an integer >= {minimum}{unit}, got {value!r}")
+    return int(v)

@@ -76,13 +76,14 @@ def _is_real_number(x: Any) -> bool:
 
 
 def _channel_param(value, name: str) -> float | tuple[float, ...]:
-    """A scalar (same on all channels) or a 6-vector, validated and made hashable."""
-    arr = np.asarray(value, dtype=np.float64)
-    if arr.shape == ():
-        v = float(arr)
-        if not math.isfinite(v):
-            raise ValueError(f"{name} must be finite, got {v}")
-        return v
+    """A scalar (same on all channels, by :func:`quad_env.checks.real_number`) or a 6-vector of
+    numbers (not strings or bools), validated and made hashable."""
+    if np.ndim(value) == 0:
+        return real_number(name, value)
+    raw = np.asarray(value)
+    if raw.dtype.kind not in "iuf":
+        raise ValueError(f"{name} must be a number or a vector of {N_CHANNELS} numbers, got {value!r}")
+    arr = raw.astype(np.float64)
     if arr.shape != (N_CHANNELS,):
         raise ValueError(f"{name} must be a scalar or a vector of {N_CHANNELS} values, "
                          f"got shape {arr.shape}")

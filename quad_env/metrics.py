@@ -83,6 +83,8 @@ def settled_from(t, outside, hold: float = DEFAULT_HOLD) -> np.ndarray:
     """
     t = np.asarray(t, dtype=np.float64)
     outside = np.asarray(outside, dtype=bool)
+    if t.size == 0:
+        raise ValueError("no records to settle in (a run with record_every=0 records none)")
     dt = t[1] - t[0] if t.size > 1 else 0.0
     end = t[-1] + dt
     needed = min(hold, end - t[0]) - 1e-9 * max(dt, 1.0)  # rounding of t = k dt

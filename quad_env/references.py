@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import ClassVar
@@ -122,6 +123,8 @@ class Reference:
     attitude: tuple[float, float, float] = field(default=PAPER_ATTITUDE, kw_only=True)
 
     name: ClassVar[str] = "reference"
+    #: Former names of parameters, still taken (with a DeprecationWarning) but not listed.
+    deprecated_keywords: ClassVar[tuple[str, ...]] = ()
 
     def __post_init__(self) -> None:
         _set(self, "attitude", _finite_tuple("attitude", self.attitude, 3))
@@ -352,35 +355,48 @@ class Lissajous(Reference):
 # --------------------------------------------------------------------------- extras
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, init=False)
 class Hover(Reference):
     """Constant set-point Γd = [x, y, z, φ_d, θ_d, ψ_d] (not in the paper).
 
     Parameters
     ----------
-    position : tuple of 3 floats
+    setpoint : tuple of 3 floats
         (x, y, z) in m; default (0, 0, 0.5), the paper's z_d.
     attitude : tuple of 3 floats, keyword-only
         (φ_d, θ_d, ψ_d); default 0.1 each as in the paper.
+    position : tuple of 3 floats, keyword-only, deprecated
+        The former name of ``setpoint`` (a DeprecationWarning): as a field it hid the method
+        :meth:`Reference.position` of every reference, so ``Hover().position(t)`` failed.
 
     Notes
     -----
     Default initial state (interleaved): the set-point shifted by
     :data:`EXTRA_POSITION_OFFSET` = (−0.4, 0.4, −0.2), at rest, with the paper's
     initial attitude (−0.1, 0.3, 0.4): [-0.4, 0, 0.4, 0, 0.3, 0, -0.1, 0, 0.3, 0, 0.4, 0]
-    for the default position. The tracking error is ε = Γ1 − Γd, eq. (6).
+    for the default set-point. The tracking error is ε = Γ1 − Γd, eq. (6).
     """
 
-    position: tuple[float, float, float] = (0.0, 0.0, 0.5)
+    setpoint: tuple[float, float, float] = (0.0, 0.0, 0.5)
 
     name: ClassVar[str] = "hover"
+    deprecated_keywords: ClassVar[tuple[str, ...]] = ("position",)
+
+    def __init__(self, setpoint=(0.0, 0.0, 0.5), *, attitude=PAPER_ATTITUDE, position=None) -> None:
+        if position is not None:
+            warnings.warn("Hover(position=...) is deprecated; the set-point is Hover(setpoint=...) "
+                          "(Hover.position(t) is the reference's method)", DeprecationWarning, stacklevel=2)
+            setpoint = position
+        _set(self, "setpoint", setpoint)
+        _set(self, "attitude", attitude)
+        self.__post_init__()
 
     def __post_init__(self) -> None:
         super().__post_init__()
-        _set(self, "position", _finite_tuple("position", self.position, 3))
+        _set(self, "setpoint", _finite_tuple("setpoint", self.setpoint, 3))
 
     def _translational(self, t):
-        return tuple(self.position), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)
+        return tuple(self.setpoint), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)
 
 
 @dataclass(frozen=True)
@@ -599,7 +615,7 @@ def make_reference(name_or_reference: str | Reference | type[Reference], **kwarg
         )
 
     valid = [f.name for f in dataclasses.fields(cls)]
-    unknown = [k for k in kwargs if k not in valid]
+    unknown = [k for k in kwargs if k not in valid and k not in cls.deprecated_keywords]
     if unknown:
         raise ValueError(
             f"reference {cls.name!r} has no parameter {unknown[0]!r}; valid parameters: "

@@ -129,7 +129,11 @@ class RotorVehicle:
     def __post_init__(self) -> None:
         object.__setattr__(self, "motor_tau", real_number("motor time constant tau_m", self.motor_tau,
                                                           bound="nonnegative"))
-        if not (self.thrust_to_weight > 1.0):  # also refuses NaN
+        ratio = self.thrust_to_weight
+        if not (isinstance(ratio, float) and ratio == math.inf):  # (inf: rotors that never saturate)
+            ratio = real_number("thrust-to-weight ratio", ratio)
+        object.__setattr__(self, "thrust_to_weight", float(ratio))
+        if not (ratio > 1.0):
             raise ValueError(f"thrust-to-weight ratio must be > 1 (the rotors must lift the vehicle), "
                              f"got {self.thrust_to_weight}")
 
@@ -182,7 +186,7 @@ def make_vehicle(name: str = "crazyflie", motor_tau: float = 0.02, thrust_to_wei
         raise ValueError(f"unknown vehicle {name!r}; choose one of {', '.join(BODIES)}")
     if ideal:
         motor_tau, thrust_to_weight = 0.0, math.inf
-    return RotorVehicle(key, body or BODIES[key], motor_tau, float(thrust_to_weight))
+    return RotorVehicle(key, body or BODIES[key], motor_tau, thrust_to_weight)
 
 
 def with_body(vehicle: RotorVehicle, body: QuadrotorParams) -> RotorVehicle:

@@ -10,7 +10,7 @@ from hypothesis import strategies as st
 
 from controllers.activations import activation_params, check_positive
 from controllers.arptnsmc import ARPTNSMC
-from quad_env.checks import BOUNDS, positive_number, real_number
+from quad_env.checks import BOUNDS, positive_number, real_number, whole_number
 from quad_env.cli import UserError
 from quad_env.commands.simulate import check_positive as check_option
 from quad_env.envs.core import make_env_params
@@ -89,13 +89,52 @@ def test_callers_accept_numpy_scalars_and_0d_arrays():
                           settling_time(t, np.zeros((200, 1, 6)), band=0.1))
 
 
+def test_the_environments_take_0d_arrays_for_scale_ranges_and_counts():
+    """ENVIRONMENTS.md: a number may be a 0-d array; the plant scales (a number or a range) and the
+    counts (substeps, action_delay) refused one."""
+    params = make_env_params(False, {"mass_scale": np.array(1.1), "inertia_scale": np.float32(0.5),
+                                     "substeps": np.array(2), "action_delay": np.array(1, dtype=np.int32)})
+    assert (params.mass_scale, params.inertia_scale) == ((1.1, 1.1), (0.5, 0.5))
+    assert (params.substeps, params.action_delay) == (2, 1)
+    assert type(params.substeps) is int and type(params.action_delay) is int
+    with pytest.raises(ValueError, match=r"^mass_scale must be a finite number > 0, got '1\.1'$"):
+        make_env_params(False, {"mass_scale": "1.1"})
+    for value in (True, 2.0, np.array(2.0), 0, "2"):
+        with pytest.raises(ValueError, match=r"^substeps must be an integer >= 1, got "):
+            make_env_params(False, {"substeps": value})
+    with pytest.raises(ValueError, match=r"^action_delay must be an integer >= 0 \(steps\), got -1$"):
+        make_env_params(False, {"action_delay": -1})
+
+
+def test_a_whole_number():
+    assert whole_number("n", np.array(3)) == 3 and type(whole_number("n", np.uint8(3))) is int
+    for value in (True, np.True_, 3.0, np.array(3.0), "3", None, np.array([3]), -1):
+        with pytest.raises(ValueError, match=r"^n must be an integer >= 0, got "):
+            whole_number("n", value)
+    with pytest.raises(UserError, match=r"^--k must be an integer >= 2 \(steps\), got 1$"):
+        whole_number("--k", 1, minimum=2, unit=" (steps)", error=UserError)
+
+
+def test_the_thrust_to_weight_ratio_is_a_number_above_one_or_inf():
+    from quad_env.rotors import make_vehicle
+
+    assert make_vehicle(thrust_to_weight=np.array(3)).thrust_to_weight == 3.0
+    assert make_vehicle(thrust_to_weight=float("inf")).thrust_to_weight == float("inf")  # (no saturation)
+    for value in ("3.0", True, float("nan")):
+        with pytest.raises(ValueError, match=r"^thrust-to-weight ratio must be a finite number, got "):
+            make_vehicle(thrust_to_weight=value)
+    with pytest.raises(ValueError, match=r"^thrust-to-weight ratio must be > 1"):
+        make_vehicle(thrust_to_weight=1)
+
+
 def _every_caller():
     """(what the message names, bound, a call of one caller with the value) for each caller."""
     from agents.config import check_hyperparams
     from controllers.cascade import Cascade, check_speed_tau
     from controllers.ftrznn import FTRZNN
+    from controllers.fuzzy import FuzzyGainConfig
     from controllers.geometric import Geometric
-    from quad_env.disturbances import OnsetDisturbance, make_disturbance
+    from quad_env.disturbances import ConstantDisturbance, OnsetDisturbance, SinusoidDisturbance, make_disturbance
     from quad_env.model import rk4_step
     from quad_env.params import QuadrotorParams
     from quad_env.references import Butterfly, Circle
@@ -121,10 +160,17 @@ def _every_caller():
         ("step h", "positive", lambda v: rk4_step(np.zeros(12), np.zeros(6), v)),
         ("residual_init_std", "positive", lambda v: check_hyperparams("sac", {"residual_init_std": v})),
         ("warmup_noise_std", "nonnegative", lambda v: check_hyperparams("sac", {"warmup_noise_std": v})),
+        ("value", None, lambda v: ConstantDisturbance(v)),
+        ("amplitude", None, lambda v: SinusoidDisturbance(amplitude=v)),
+        ("beta", None, lambda v: FTRZNN(beta=v)),
+        ("max_tilt", None,
+         lambda v: Cascade(ARPTNSMC(nominal=vehicle.body), ARPTNSMC(nominal=vehicle.body), vehicle, max_tilt=v)),
+        ("fuzzy universe chi1_max", "positive", lambda v: FuzzyGainConfig(chi1_max=v)),
+        ("fuzzy universe chi2_max", "positive", lambda v: FuzzyGainConfig(chi2_max=v)),
     ]
 
 
-CALLERS = 16  #: rows of _every_caller()
+CALLERS = 22  #: rows of _every_caller()
 
 
 def test_every_row_of_the_callers_table_is_tested():

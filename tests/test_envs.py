@@ -624,6 +624,26 @@ def test_expert_choice_and_parameters():
         make_env_params(True, {"expert": Controller()})
 
 
+def test_an_expert_instance_keeps_its_parameters_and_contradicting_keywords_are_refused():
+    """tp and nominal configure the expert the env builds by name; an expert given as a Controller
+    is used as it is, so a tp or nominal that is not its own is refused, not dropped (tp=3 with
+    ARPTNSMC() once gave an env whose expert and observed surface had T_p = 2)."""
+    from controllers import ARPTNSMC, CNTSMC
+    from quad_env.params import PAPER_PARAMS
+
+    law = ARPTNSMC(tp=1.5)
+    p = make_env_params(True, {"expert": law, "tp": 1.5, "nominal": PAPER_PARAMS})  # its own: accepted
+    assert p.expert is law and p.surface[0] == 1.5 and p.nominal == PAPER_PARAMS
+    with pytest.raises(ValueError, match=r"^tp=3 is not the expert's own T_p \(1.5\)"):
+        make_env_params(True, {"expert": law, "tp": 3.0})
+    with pytest.raises(ValueError, match="^tp applies to the ARPTNSMC experts only, not to CNTSMC"):
+        make_env_params(True, {"expert": CNTSMC(), "tp": 2.0})  # as for expert="cntsmc"
+    heavier = PAPER_PARAMS.scaled(mass=2.0)
+    with pytest.raises(ValueError, match="^nominal is not the expert's own nominal model"):
+        make_env_params(True, {"expert": CNTSMC(), "nominal": heavier})
+    assert make_env_params(True, {"expert": CNTSMC(nominal=heavier), "nominal": heavier}).nominal == heavier
+
+
 def test_describe_params_is_json_ready():
     import json
 

@@ -116,6 +116,17 @@ def test_config_refuses_bad_fields(kwargs):
         FuzzyGainConfig(**kwargs)
 
 
+def test_config_is_a_record_of_values_whatever_sequences_it_is_given():
+    """A frozen record: lists and arrays are stored as tuples of floats, so it hashes and compares
+    by value (a list made it unhashable, an array made == raise)."""
+    given = FuzzyGainConfig(chi1_centers=[0, 1 / 3, 2 / 3, 1], chi2_widths=np.ones(3), chi1_max=np.array(1),
+                            rule_base_1=np.array(CONFIG.rule_base_1))
+    assert given == CONFIG and hash(given) == hash(CONFIG)
+    assert isinstance(given.chi1_centers, tuple) and type(given.chi1_max) is float
+    with pytest.raises(ValueError, match="chi1_centers needs 4 finite numbers"):
+        FuzzyGainConfig(chi1_centers=("0", "1", "2", "3"))  # (text: numpy converted it)
+
+
 def _extended_gain(xi, xd, config):
     """varrho of (13) and the wtaver in numpy's long double (80-bit on x86: 11 more bits)."""
     ld = np.longdouble

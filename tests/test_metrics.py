@@ -56,6 +56,9 @@ def test_settling_time_edge_cases():
     e = np.full((200, 6), 0.009)
     assert settling_time(T, e, band=0.01)[0] == 0.0
     assert settling_time(T, e, band=0.005)[0] != 0.0
+    # no records (a run with record_every=0): a ValueError that says so, as tail_mask's (an IndexError)
+    with pytest.raises(ValueError, match="^no records to settle in"):
+        settling_time(np.zeros(0), np.zeros((0, 6)))
 
 
 def test_tail_rmse_max_iae_itae_effort():

@@ -163,7 +163,7 @@ def test_extra_reference_formulas():
     np.testing.assert_allclose(p[:, 2], 0.5 + 0.05 * t, atol=1e-15)
     np.testing.assert_allclose(v[:, 2], 0.05)
     np.testing.assert_allclose(a[:, 2], 0.0)
-    p, v, a = Hover(position=(1.0, -2.0, 3.0)).evaluate(t)
+    p, v, a = Hover(setpoint=(1.0, -2.0, 3.0)).evaluate(t)
     np.testing.assert_allclose(p[:, :3], np.tile([1.0, -2.0, 3.0], (4, 1)))
     assert not v.any() and not a.any()
 
@@ -229,13 +229,33 @@ def test_references_are_frozen_and_hashable():
     assert ref == Butterfly()
 
 
+@pytest.mark.parametrize("name", reference_names())
+def test_every_reference_keeps_the_base_methods(name):
+    """Reference.position(t), evaluate(t) and a call are the same on every registered reference:
+    a subclass's field must not hide a method (Hover's set-point field was once named position)."""
+    ref = make_reference(name)
+    t = np.array([0.0, 0.7, 3.1])
+    p, v, a = ref.evaluate(t)
+    np.testing.assert_array_equal(ref.position(t), p)
+    np.testing.assert_array_equal(ref(t)[1], v)
+    assert ref.position(0.5).shape == (6,)
+    assert dataclasses.replace(ref) == ref
+
+
+def test_hover_takes_its_former_keyword_with_a_deprecation_warning():
+    with pytest.warns(DeprecationWarning, match="setpoint"):
+        old = Hover(position=(1.0, -2.0, 3.0))
+    assert old == Hover(setpoint=(1.0, -2.0, 3.0)) == Hover((1.0, -2.0, 3.0))
+    np.testing.assert_array_equal(old.position(0.0)[:3], [1.0, -2.0, 3.0])
+
+
 @pytest.mark.parametrize(
     "build",
     [
         lambda: Butterfly(period=0.0),
         lambda: Butterfly(amplitude=float("nan")),
         lambda: Circle(center=(0.0,)),
-        lambda: Hover(position=(0.0, 0.0)),
+        lambda: Hover(setpoint=(0.0, 0.0)),
         lambda: Lissajous(attitude=(0.1, 0.1)),
         lambda: Helix(climb_rate=float("inf")),
     ],

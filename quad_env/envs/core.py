@@ -15,14 +15,13 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import numbers
 from dataclasses import dataclass, field
 from typing import Any, NamedTuple
 
 import numpy as np
 
 from controllers.activations import ActivationParams, activation_params
-from quad_env.checks import real_number
+from quad_env.checks import real_number, whole_number
 from quad_env.params import PAPER_PARAMS, QuadrotorParams
 
 REWARD_TERMS = ("alive", "position", "attitude", "velocity", "effort", "smoothness", "divergence", "saturation",
@@ -168,7 +167,7 @@ def _vector(name: str, value, n: int, *, positive: bool = False, nonneg: bool = 
 def _scale_range(name: str, value, *, zero_ok: bool = False) -> tuple[float, float]:
     """A plant scale factor: a number (fixed) or (low, high) drawn uniformly per episode
     (``zero_ok``: 0 is allowed, as for tau_m)."""
-    if isinstance(value, (numbers.Real, np.floating, np.integer)) and not isinstance(value, bool):
+    if np.ndim(value) == 0:  # a number (or a 0-d array, a string, a bool: the shared check says which)
         v = _finite(name, value, positive=not zero_ok, nonneg=zero_ok)
         return (v, v)
     try:
@@ -339,7 +338,11 @@ def _references(spec) -> tuple:
     return tuple(make_reference(r) for r in items)
 
 
-def _expert(spec, kwargs, tp, nominal, vehicle=None):
+def _expert(spec, kwargs, tp, nominal, vehicle=None, nominal_given=False):
+    """The residual env's expert: ``spec`` a registered name (built with ``kwargs``, ``tp`` and
+    the ``nominal`` model) or a compiled :class:`~controllers.base.Controller`, which is used as
+    it is: ``tp`` and a given ``nominal`` must then be its own (a keyword the env would drop
+    silently is refused instead)."""
     from controllers import make_controller
     from controllers.base import Controller
 
@@ -347,6 +350,15 @@ def _expert(spec, kwargs, tp, nominal, vehicle=None):
     if isinstance(spec, Controller):
         if kwargs:
             raise _err("expert_kwargs cannot be combined with a Controller instance")
+        law = getattr(spec, "inner", spec)  # a cascade: its attitude law (the observed surface's, _surface)
+        if tp is not None and getattr(law, "name", "") != "arptnsmc":
+            raise _err(f"tp applies to the ARPTNSMC experts only, not to {spec.describe()}")
+        if tp is not None and float(law.tp) != tp:
+            raise _err(f"tp={tp:g} is not the expert's own T_p ({float(law.tp):g}): an expert given as a "
+                       f"Controller keeps its parameters; set T_p on it (ARPTNSMC(tp=...)) or leave tp out")
+        if nominal_given and vehicle is None and spec.nominal != nominal:
+            raise _err("nominal is not the expert's own nominal model: an expert given as a Controller keeps "
+                       "its model; give it to the controller (nominal=...) or leave nominal out")
         if getattr(spec, "dynamics", "paper") != dynamics:
             raise _err(f"the expert {spec.describe()} is not a controller of dynamics {dynamics!r}")
         if not spec.compiled:
@@ -458,9 +470,7 @@ def make_env_params(residual: bool, kwargs: dict | None = None, *, max_episode_s
     g = merged.get
 
     dt = _finite("dt", g("dt", 0.01), positive=True)
-    substeps = g("substeps", 1)
-    if isinstance(substeps, bool) or not isinstance(substeps, (int, np.integer)) or substeps < 1:
-        raise _err(f"substeps must be an integer >= 1, got {substeps!r}")
+    substeps = whole_number("substeps", g("substeps", 1), minimum=1, error=_err)
     duration = _finite("duration", g("duration", 10.0), positive=True)
     if duration < dt:
         raise _err(f"duration {duration} is shorter than one control period dt = {dt}")
@@ -516,7 +526,8 @@ def make_env_params(residual: bool, kwargs: dict | None = None, *, max_episode_s
 
         rate_gain = _finite("rate_gain", g("rate_gain", DEFAULT_RATE_GAIN), positive=True)
     if residual:
-        expert = _expert(g("expert", "arptnsmc"), g("expert_kwargs", None), tp, nominal, vehicle)
+        expert = _expert(g("expert", "arptnsmc"), g("expert_kwargs", None), tp, nominal, vehicle,
+                         nominal_given="nominal" in merged)
         scale = _vector("residual_scale", g("residual_scale", DEFAULT_RESIDUAL_SCALE), 6, nonneg=True)
         offset = (0.0,) * 6
         # The expert's command is observed gravity removed and / 50: at the paper's initial
@@ -550,9 +561,7 @@ def make_env_params(residual: bool, kwargs: dict | None = None, *, max_episode_s
     if onset is not None:
         onset = _finite("onset", onset, nonneg=True)
     spread4 = _vector("initial_spread", g("initial_spread", DEFAULT_INITIAL_SPREAD), 4, nonneg=True)
-    delay = g("action_delay", 0)
-    if isinstance(delay, bool) or not isinstance(delay, (int, np.integer)) or delay < 0:
-        raise _err(f"action_delay must be an integer >= 0 (steps), got {delay!r}")
+    delay = whole_number("action_delay", g("action_delay", 0), unit=" (steps)", error=_err)
     weights = _dict_override("reward_weights", g("reward_weights", None), DEFAULT_REWARD_WEIGHTS)
     box = _dict_override("safe_box", g("safe_box", None), DEFAULT_SAFE_BOX)
     for k, v in box.items():
