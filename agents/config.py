@@ -284,18 +284,113 @@ def _is_number(value) -> bool:
     return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
 
 
+def _is_int(value, minimum: int) -> bool:
+    return isinstance(value, int) and not isinstance(value, bool) and value >= minimum
+
+
+def _number_in(low: float, high: float = math.inf, *, open_low: bool = False):
+    return lambda v: _is_number(v) and (v > low if open_low else v >= low) and v <= high
+
+
+def _train_freq(value) -> bool:
+    """An int >= 1, or (n >= 1, "step" | "episode") as SB3's TrainFreq."""
+    if isinstance(value, (list, tuple)):
+        return len(value) == 2 and _is_int(value[0], 1) and value[1] in ("step", "episode")
+    return _is_int(value, 1)
+
+
+def _ent_coef(value) -> bool:
+    """A number >= 0, or SAC's "auto" / "auto_<initial value > 0>"."""
+    if isinstance(value, str):
+        if value == "auto":
+            return True
+        head, _, initial = value.partition("_")
+        try:
+            return head == "auto" and float(initial) > 0.0 and math.isfinite(float(initial))
+        except ValueError:
+            return False
+    return _is_number(value) and value >= 0.0
+
+
+def _net_arch(value) -> bool:
+    """A list of layer widths (ints >= 1), or a dict of such lists (pi, qf, vf)."""
+    def widths(v):
+        return isinstance(v, (list, tuple)) and all(_is_int(w, 1) for w in v)
+
+    if isinstance(value, dict):
+        return all(isinstance(k, str) and widths(v) for k, v in value.items())
+    return widths(value)
+
+
+#: The values the SB3 algorithms' keyword arguments take (what the rl-baselines3-zoo files and
+#: ``--hyperparams`` set), checked before a run starts: SB3 refuses several of these only during
+#: training (batch_size=-1 when it samples, train_freq=0 when it collects, a non-numeric tau at the
+#: first update), some with an AssertionError, or never (tau="abc" in a run too short to update).
+#: (description, check); a callable learning_rate or clip_range (a schedule) passes too.
+ALGORITHM_VALUES = {
+    "learning_rate": ("a number > 0 (or a schedule)", lambda v: callable(v) or _number_in(0.0, open_low=True)(v)),
+    "buffer_size": ("an integer >= 1", lambda v: _is_int(v, 1)),
+    "learning_starts": ("an integer >= 0", lambda v: _is_int(v, 0)),
+    "batch_size": ("an integer >= 1", lambda v: _is_int(v, 1)),
+    "tau": ("a number in (0, 1]", _number_in(0.0, 1.0, open_low=True)),
+    "train_freq": ("an integer >= 1 or [n, 'step' | 'episode']", _train_freq),
+    "gradient_steps": ("an integer >= 1, or -1 (as many as environment steps)", lambda v: v == -1 or _is_int(v, 1)),
+    "n_steps": ("an integer >= 1", lambda v: _is_int(v, 1)),
+    "ent_coef": ("a number >= 0, 'auto' or 'auto_<initial value>'", _ent_coef),
+    "target_update_interval": ("an integer >= 1", lambda v: _is_int(v, 1)),
+    "target_entropy": ("'auto' or a number", lambda v: v == "auto" or _is_number(v)),
+    "policy_delay": ("an integer >= 1", lambda v: _is_int(v, 1)),
+    "target_policy_noise": ("a number >= 0", _number_in(0.0)),
+    "target_noise_clip": ("a number >= 0", _number_in(0.0)),
+    "n_epochs": ("an integer >= 1", lambda v: _is_int(v, 1)),
+    "gae_lambda": ("a number in [0, 1]", _number_in(0.0, 1.0)),
+    "clip_range": ("a number > 0 (or a schedule)", lambda v: callable(v) or _number_in(0.0, open_low=True)(v)),
+    "clip_range_vf": ("null or a number > 0", lambda v: v is None or callable(v) or _number_in(0.0, open_low=True)(v)),
+    "vf_coef": ("a number >= 0", _number_in(0.0)),
+    "max_grad_norm": ("a number > 0", _number_in(0.0, open_low=True)),
+    "target_kl": ("null or a number > 0", lambda v: v is None or _number_in(0.0, open_low=True)(v)),
+    "sde_sample_freq": ("an integer >= 1, or -1 (only at the start of a rollout)", lambda v: v == -1 or _is_int(v, 1)),
+    "stats_window_size": ("an integer >= 1", lambda v: _is_int(v, 1)),
+    "use_sde": ("true or false", lambda v: isinstance(v, bool)),
+    "use_sde_at_warmup": ("true or false", lambda v: isinstance(v, bool)),
+    "normalize_advantage": ("true or false", lambda v: isinstance(v, bool)),
+    "optimize_memory_usage": ("true or false", lambda v: isinstance(v, bool)),
+}
+
+
+def check_algorithm_values(hyperparams: dict) -> None:
+    """One-line ValueError for a value of an SB3 keyword argument that is not of its kind
+    (:data:`ALGORITHM_VALUES`), and for a ``policy_kwargs`` that is not a mapping or whose
+    ``net_arch`` is not layer widths."""
+    for key, value in algorithm_kwargs(hyperparams).items():
+        if key in ALGORITHM_VALUES:
+            what, ok = ALGORITHM_VALUES[key]
+            if not ok(value):
+                raise ValueError(f"{key} must be {what}, got {value!r}")
+    policy_kwargs = hyperparams.get("policy_kwargs")
+    if policy_kwargs is not None:
+        if not isinstance(policy_kwargs, dict):
+            raise ValueError(f"policy_kwargs must be a mapping of the policy's keyword arguments, "
+                             f"got {policy_kwargs!r}")
+        if "net_arch" in policy_kwargs and not _net_arch(policy_kwargs["net_arch"]):
+            raise ValueError("policy_kwargs.net_arch must be a list of layer widths (integers >= 1) or a mapping "
+                             f"of such lists (pi, qf, vf), got {policy_kwargs['net_arch']!r}")
+
+
 def check_hyperparams(algo: str, hyperparams: dict) -> None:
     """One-line ValueError for hyperparameters a run would refuse only once it has started.
 
     The keys the SB3 algorithm does not take (:func:`check_algorithm_keys`) and the values of
     the keys this package reads itself (:data:`NON_ALGORITHM_KEYS`: ``frame_stack``,
-    ``normalize``, ``gamma`` (also the normaliser's), the residual practice's); the values of
-    the algorithm's own keyword arguments are left to its constructor, which
-    :func:`agents.train.check_run` calls once on a throwaway environment.
+    ``normalize``, ``gamma`` (also the normaliser's), the residual practice's); the kinds of
+    the algorithm's own keyword arguments (:func:`check_algorithm_values`), whose other checks
+    are left to its constructor, which :func:`agents.train.check_run` calls once on a
+    throwaway environment.
     """
     from agents.environments import normalize_options
 
     check_algorithm_keys(algo, hyperparams)
+    check_algorithm_values(hyperparams)
     frame_stack = hyperparams.get("frame_stack")
     if frame_stack is not None and (not isinstance(frame_stack, int) or isinstance(frame_stack, bool)
                                     or frame_stack < 1):

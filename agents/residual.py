@@ -137,7 +137,7 @@ def build_model(algo: str, env, hyperparams: dict, *, seed: int, tensorboard_log
     try:
         model = cls(hyperparams.get("policy", "MlpPolicy"), env, seed=seed, device=device,
                     tensorboard_log=tensorboard_log, verbose=verbose, **kwargs)
-    except (TypeError, ValueError) as exc:  # (an unknown keyword, a refused value: learning_rate=-1)
+    except (TypeError, ValueError, AssertionError) as exc:  # (an unknown keyword, a refused value: SB3 asserts some)
         raise ValueError(f"bad hyperparameters for {algo}: {exc}") from None
     if algo in ("sac", "td3"):
         model.warmup = str(hyperparams.get("warmup", "zero"))

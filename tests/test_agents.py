@@ -169,7 +169,12 @@ def test_the_train_command_refuses_a_run_folder_it_cannot_make_before_training(t
 
 
 BAD_HYPERPARAMS = ["foo=1", "normalize=foo", "normalize={foo: 1}", "residual_init_std=0", "warmup_noise_std=-1",
-                   "policy_kwargs={foo: 1}", "frame_stack=abc", "frame_stack=0", "gamma=abc", "learning_rate=-1"]
+                   "policy_kwargs={foo: 1}", "frame_stack=abc", "frame_stack=0", "gamma=abc", "learning_rate=-1",
+                   # SB3 refused these with an AssertionError (a traceback), or only once training had
+                   # started (the run folder made), or not at all in a short run (tau=abc)
+                   "learning_rate=abc", "policy_kwargs={net_arch: abc}", "policy_kwargs=abc", "batch_size=-1",
+                   "batch_size=2.5", "train_freq=0", "tau=abc", "tau=2", "gradient_steps=abc", "buffer_size=0",
+                   "learning_starts=-1", "ent_coef=abc", "ent_coef=auto_x", "target_update_interval=0"]
 
 
 def test_the_train_command_refuses_bad_hyperparameters_before_making_the_run_folder(tmp_path, capsys, monkeypatch):
@@ -457,7 +462,7 @@ def test_evaluate_json_has_the_documented_fields(sac_run, capsys):
     assert "residual vs expert" in capsys.readouterr().out
 
 
-def test_evaluate_several_models_reports_per_seed_and_pooled(sac_run, capsys):
+def test_evaluate_several_models_reports_per_seed_and_pooled(sac_run, capsys, monkeypatch):
     config, _ = sac_run
     best, final = f"{config.out}/best_model.zip", f"{config.out}/final_model.zip"
     code = main(["evaluate", "--model", best, final, "--episodes", "2", "--json", "--env-kwargs", "duration=1.0",
@@ -472,6 +477,17 @@ def test_evaluate_several_models_reports_per_seed_and_pooled(sac_run, capsys):
     assert main(["evaluate", "--model", best, "--lowpass-alpha", "1.5"]) == 2
     err = capsys.readouterr().err
     assert "Traceback" not in err and err.count("\n") == 3
+    # the geometric baseline flies the rotor plant only: refused with the input on this paper-plant
+    # environment (it was a traceback from evaluate_models, once the evaluation had begun)
+    import agents.evaluate
+
+    def refuse(*args, **kwargs):
+        raise AssertionError("the evaluation started with a baseline its environment cannot fly")
+
+    monkeypatch.setattr(agents.evaluate, "evaluate_models", refuse)
+    assert main(["evaluate", "--model", best, "--baselines", "geometric", "--episodes", "1"]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "--baselines geometric on " in err and "rotors only" in err, err
 
 
 def test_evaluate_pure_rl(tmp_path, capsys):

@@ -117,6 +117,14 @@ def test_compare_bad_input_exits_2(argv, capsys, no_run):
     assert len(err.strip().splitlines()) == 1 and "Traceback" not in err
 
 
+def test_a_controller_of_the_other_plant_is_refused_in_the_words_of_the_flag_that_named_it(capsys, no_run):
+    rc, _, err = run_cli(capsys, "compare", "--duration", "1", "--controllers", "arptnsmc", "geometric")
+    assert rc == 2 and err.count("\n") == 1
+    assert "--controllers geometric runs on --dynamics rotors only, not paper" in err, err  # (it said --controller)
+    rc, _, err = run_cli(capsys, "simulate", "--duration", "1", "--controller", "geometric")
+    assert rc == 2 and "--controller geometric runs on --dynamics rotors only, not paper" in err, err
+
+
 def test_simulate_json_has_all_keys(capsys):
     rc, out, err = run_cli(capsys, "simulate", "--controller", "arptnsmc", "--trajectory", "butterfly",
                            "--disturbance", "3*sin(3*t)", "--duration", "3", "--tp", "1", "--json")

@@ -102,7 +102,7 @@ def run(args) -> int:
         if not names:
             raise _user_error("--controllers needs at least one name")
         controllers = {name: build_controller(name, discretization=args.discretization, dynamics=dynamics,
-                                              vehicle=vehicle) for name in names}
+                                              vehicle=vehicle, option="--controllers") for name in names}
         out_path = check_plot_path(args.out, "--out") if args.out is not None else None
 
     from quad_env._warmup import compile_ahead

@@ -58,7 +58,7 @@ def run(args) -> int:
 
     import torch
 
-    from agents.baselines import BASELINES
+    from agents.baselines import BASELINES, geometric_env_kwargs
     from agents.config import parse_key_values
     from agents.environments import check_env_kwargs
     from agents.evaluate import (
@@ -111,6 +111,11 @@ def run(args) -> int:
         env_kwargs = dict(spec.env_kwargs) if spec else {}
         env_kwargs.update(overrides)
         check_env_kwargs(env_id, env_kwargs)
+        if "geometric" in args.baselines:  # (the geometric controller flies the rotor plant only)
+            try:
+                check_env_kwargs(env_id, geometric_env_kwargs(env_kwargs))
+            except ValueError as exc:
+                raise ValueError(f"--baselines geometric on {env_id}: {exc}") from None
         pure, pure_spec = [], None
         for path in args.pure_rl or []:
             model, pure_spec = load_policy(path)

@@ -159,15 +159,15 @@ def _taking(option: str) -> str:
 
 
 def build_controller(name: str, tp=None, c3=None, discretization: str = "explicit", dynamics: str = "paper",
-                     vehicle=None):
+                     vehicle=None, option: str = "--controller"):
     """The registered controller ``name`` with ``--tp``, ``--c3`` and ``--discretization`` where
     its spec takes them, for ``dynamics`` (``vehicle``: the rotor plant's
-    :class:`~quad_env.rotors.RotorVehicle`)."""
+    :class:`~quad_env.rotors.RotorVehicle`); ``option``: the flag that named it, for the messages."""
     from controllers.registry import spec
 
     entry = spec(name)
     if dynamics not in entry.dynamics:
-        raise _user_error(f"--controller {name} runs on --dynamics {' and '.join(entry.dynamics)} only, "
+        raise _user_error(f"{option} {name} runs on --dynamics {' and '.join(entry.dynamics)} only, "
                           f"not {dynamics}")
     kwargs = {}
     if tp is not None:
