@@ -29,6 +29,7 @@ import copy
 import dataclasses
 import importlib.resources
 import math
+import numbers
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -281,11 +282,12 @@ def check_algorithm_keys(algo: str, hyperparams: dict) -> None:
 
 
 def _is_number(value) -> bool:
-    return isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+    return isinstance(value, numbers.Real) and not isinstance(value, bool) and math.isfinite(value)
 
 
 def _is_int(value, minimum: int) -> bool:
-    return isinstance(value, int) and not isinstance(value, bool) and value >= minimum
+    """An integer (a NumPy one too; not a bool, not a whole float) >= ``minimum``."""
+    return isinstance(value, numbers.Integral) and not isinstance(value, bool) and value >= minimum
 
 
 def _number_in(low: float, high: float = math.inf, *, open_low: bool = False):

@@ -622,6 +622,32 @@ def test_pure_rl_flies_the_same_scenario_without_the_expert_keywords():
     assert seen == {"preset": "rotor-residual-benchmark", "observe_rotor_commands": True}
 
 
+def test_the_algorithms_values_are_checked_by_kind():
+    """agents.config.ALGORITHM_VALUES: what SB3 takes passes (NumPy numbers, schedules, SAC's
+    "auto_0.1", a train_freq pair, a net_arch per network), and every shipped entry passes; values
+    that SB3 refuses only in training (or never) are refused in one line that names the key."""
+    import yaml
+
+    from agents.config import check_hyperparams, hyperparams_file, load_hyperparams
+
+    good = {"batch_size": np.int64(64), "tau": np.float32(0.01), "learning_rate": lambda progress: 1e-3 * progress,
+            "train_freq": [1, "episode"], "gradient_steps": -1, "ent_coef": "auto_0.1", "target_entropy": "auto",
+            "policy_kwargs": {"net_arch": {"pi": [64, 64], "qf": [32]}}}
+    check_hyperparams("sac", good)
+    for algo in ("sac", "td3", "ppo"):
+        for env_id in yaml.safe_load(hyperparams_file(algo).read_text()):
+            check_hyperparams(algo, load_hyperparams(algo, env_id))
+    for key, value in (("batch_size", True), ("batch_size", 64.0), ("tau", 0.0), ("tau", "0.01"),
+                       ("train_freq", [1, "steps"]), ("gradient_steps", 0), ("ent_coef", "auto_-1"),
+                       ("ent_coef", -0.1), ("learning_rate", float("nan")), ("buffer_size", 10**9 * 0.5)):
+        with pytest.raises(ValueError, match=f"^{key} must be "):
+            check_hyperparams("sac", {key: value})
+    with pytest.raises(ValueError, match="^n_epochs must be an integer >= 1, got 0$"):
+        check_hyperparams("ppo", {"n_epochs": 0})
+    with pytest.raises(ValueError, match="^policy_kwargs.net_arch must be a list of layer widths"):
+        check_hyperparams("td3", {"policy_kwargs": {"net_arch": [64, "64"]}})
+
+
 def test_hyperparameter_files_and_overrides():
     for algo in ("sac", "td3", "ppo"):
         for env_id in (ENV_ID, "QuadResidualBenchmark-v0", "QuadTracking-v0", "quad_env:QuadTrackingResidual-v0"):
