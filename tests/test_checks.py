@@ -97,8 +97,14 @@ def test_the_environments_take_0d_arrays_for_scale_ranges_and_counts():
     assert (params.mass_scale, params.inertia_scale) == ((1.1, 1.1), (0.5, 0.5))
     assert (params.substeps, params.action_delay) == (2, 1)
     assert type(params.substeps) is int and type(params.action_delay) is int
-    with pytest.raises(ValueError, match=r"^mass_scale must be a finite number > 0, got '1\.1'$"):
-        make_env_params(False, {"mass_scale": "1.1"})
+    for text in ("1.1", "12"):  # ("12" was read as its characters: the range (1, 2))
+        with pytest.raises(ValueError, match=rf"^mass_scale must be a number or a pair \(low, high\), got '{text}'$"):
+            make_env_params(False, {"mass_scale": text})
+    with pytest.raises(ValueError, match=r"^mass_scale must be a finite number > 0, got True$"):
+        make_env_params(False, {"mass_scale": True})
+    with pytest.raises(ValueError, match=r"^inertia_scale must be a finite number, got True$"):
+        make_env_params(False, {"inertia_scale": (True, 2.0)})
+    assert make_env_params(False, {"drag_scale": np.array([0.5, 2])}).drag_scale == (0.5, 2.0)
     for value in (True, 2.0, np.array(2.0), 0, "2"):
         with pytest.raises(ValueError, match=r"^substeps must be an integer >= 1, got "):
             make_env_params(False, {"substeps": value})

@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import numbers
 from dataclasses import dataclass, field
 from typing import Any, NamedTuple
 
@@ -167,13 +168,16 @@ def _vector(name: str, value, n: int, *, positive: bool = False, nonneg: bool = 
 def _scale_range(name: str, value, *, zero_ok: bool = False) -> tuple[float, float]:
     """A plant scale factor: a number (fixed) or (low, high) drawn uniformly per episode
     (``zero_ok``: 0 is allowed, as for tau_m)."""
-    if np.ndim(value) == 0:  # a number (or a 0-d array, a string, a bool: the shared check says which)
-        v = _finite(name, value, positive=not zero_ok, nonneg=zero_ok)
+    if isinstance(value, (numbers.Real, np.ndarray, np.generic)) and np.ndim(value) == 0:
+        v = _finite(name, value, positive=not zero_ok, nonneg=zero_ok)  # (a bool: the shared check refuses it)
         return (v, v)
     try:
-        lo, hi = (float(x) for x in value)
-    except (TypeError, ValueError):
-        raise _err(f"{name} must be a number or a pair (low, high), got {value!r}") from None
+        pair = not isinstance(value, (str, bytes, dict)) and np.ndim(value) == 1 and len(value) == 2
+    except (TypeError, ValueError):  # (a ragged sequence)
+        pair = False
+    if not pair:  # (a string was read as its characters: "12" gave the range (1, 2))
+        raise _err(f"{name} must be a number or a pair (low, high), got {value!r}")
+    lo, hi = (_finite(name, x) for x in value)
     if not (math.isfinite(lo) and math.isfinite(hi) and (0 <= lo if zero_ok else 0 < lo) and lo <= hi):
         raise _err(f"{name} must satisfy {'0 <=' if zero_ok else '0 <'} low <= high, got {value!r}")
     if zero_ok and lo == 0.0 and hi > 0.0:
