@@ -29,14 +29,14 @@ import copy
 import dataclasses
 import importlib.resources
 import math
-import numbers
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import numpy as np
 import yaml
 
-from quad_env.checks import positive_number, real_number
+from quad_env.checks import positive_number, real_number, whole_number
 
 ALGORITHMS = ("sac", "td3", "ppo")
 EVAL_SEED_BASE = 100_000
@@ -152,7 +152,9 @@ class TrainConfig:
         return self.seed + self.starts * self.n_envs
 
     def to_dict(self) -> dict:
-        return copy.deepcopy(dataclasses.asdict(self))
+        """The configuration as plain data (NumPy numbers, which the checks take, as Python's:
+        config.yml is safe YAML, which cannot hold them)."""
+        return _plain(dataclasses.asdict(self))
 
     @classmethod
     def from_dict(cls, data: dict) -> TrainConfig:
@@ -281,13 +283,36 @@ def check_algorithm_keys(algo: str, hyperparams: dict) -> None:
         raise ValueError(f"{algo} has no hyperparameter {', '.join(unknown)}")
 
 
+def _plain(value):
+    """``value`` with NumPy scalars and 0-d arrays, in any nesting of dicts, lists and tuples,
+    as Python numbers (a deep copy)."""
+    if isinstance(value, dict):
+        return {k: _plain(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        items = [_plain(v) for v in value]
+        return type(value)(*items) if hasattr(value, "_fields") else type(value)(items)  # (a named tuple)
+    if isinstance(value, np.generic) or (isinstance(value, np.ndarray) and value.ndim == 0):
+        return value.item()
+    return copy.deepcopy(value)
+
+
 def _is_number(value) -> bool:
-    return isinstance(value, numbers.Real) and not isinstance(value, bool) and math.isfinite(value)
+    """Whether ``value`` is a finite number by the package's one check (:func:`real_number`)."""
+    try:
+        real_number("value", value)
+    except ValueError:
+        return False
+    return True
 
 
 def _is_int(value, minimum: int) -> bool:
-    """An integer (a NumPy one too; not a bool, not a whole float) >= ``minimum``."""
-    return isinstance(value, numbers.Integral) and not isinstance(value, bool) and value >= minimum
+    """Whether ``value`` is an integer >= ``minimum`` by the package's check of a count
+    (:func:`quad_env.checks.whole_number`: a NumPy one too; not a bool, not a whole float)."""
+    try:
+        whole_number("value", value, minimum=minimum)
+    except ValueError:
+        return False
+    return True
 
 
 def _number_in(low: float, high: float = math.inf, *, open_low: bool = False):
@@ -394,8 +419,7 @@ def check_hyperparams(algo: str, hyperparams: dict) -> None:
     check_algorithm_keys(algo, hyperparams)
     check_algorithm_values(hyperparams)
     frame_stack = hyperparams.get("frame_stack")
-    if frame_stack is not None and (not isinstance(frame_stack, int) or isinstance(frame_stack, bool)
-                                    or frame_stack < 1):
+    if frame_stack is not None and not _is_int(frame_stack, 1):
         raise ValueError(f"frame_stack must be a positive integer, got {frame_stack!r}")
     gamma = hyperparams.get("gamma", 0.99)
     if not _is_number(gamma) or not 0.0 <= gamma <= 1.0:

@@ -648,6 +648,19 @@ def test_the_algorithms_values_are_checked_by_kind():
         check_hyperparams("td3", {"policy_kwargs": {"net_arch": [64, "64"]}})
 
 
+def test_a_configuration_with_numpy_numbers_saves_as_plain_yaml(tmp_path):
+    """The checks take NumPy numbers (test above); config.yml is safe YAML, which cannot hold
+    them (yaml.safe_dump raised RepresenterError once the run folder was made)."""
+    config = _config(tmp_path, "sac")
+    config.hyperparams.update(batch_size=np.int64(32), tau=np.float64(0.01), gamma=np.float32(0.5),
+                              policy_kwargs={"net_arch": [np.int64(8), 8]}, frame_stack=np.array(2))
+    config.save(tmp_path / "config.yml")
+    loaded = TrainConfig.load(tmp_path / "config.yml")
+    assert loaded.hyperparams["batch_size"] == 32 and type(loaded.hyperparams["batch_size"]) is int
+    assert loaded.hyperparams["policy_kwargs"]["net_arch"] == [8, 8] and loaded.hyperparams["frame_stack"] == 2
+    assert loaded.to_dict() == config.to_dict()
+
+
 def test_hyperparameter_files_and_overrides():
     for algo in ("sac", "td3", "ppo"):
         for env_id in (ENV_ID, "QuadResidualBenchmark-v0", "QuadTracking-v0", "quad_env:QuadTrackingResidual-v0"):
