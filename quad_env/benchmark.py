@@ -155,9 +155,11 @@ def peer_rate(python: str, n: int) -> float | None:
 BENCH_DATA = "docs/data/bench.json"
 
 
-#: A ``quadtrack bench --save`` run of the same code on a second machine (docs/PERFORMANCE.md):
-#: a slower processor of the same name, whose verdicts differ from the README's.
-SECOND_BENCH_DATA = "docs/data/bench_zen1.json"
+#: Earlier ``quadtrack bench --save`` runs on other machines, newest first (docs/PERFORMANCE.md's
+#: table of machines): processors that the virtual machines all call "AMD EPYC", whose verdicts
+#: differ from the README's run. The README shows the latest run (:data:`BENCH_DATA`); a run it
+#: replaces moves here, under its processor's name.
+OTHER_BENCH_DATA = ("docs/data/bench_zen1.json", "docs/data/bench_zen3.json")
 
 
 def _rate(x: float) -> str:
@@ -258,28 +260,37 @@ def readme_table(path: str = BENCH_DATA) -> str:
     return "\n".join(lines) + "\n"
 
 
-def second_machine_table() -> str:
-    """docs/PERFORMANCE.md's table of the bench run on a second machine (:data:`SECOND_BENCH_DATA`),
-    beside the README's run: the ratios its targets judge, in both (a generated doc block)."""
+def machines_table() -> str:
+    """docs/PERFORMANCE.md's table of the bench runs on other machines (:data:`OTHER_BENCH_DATA`)
+    beside the README's run: the figures its targets judge, in each (a generated doc block), then
+    each other run's own table, its verdicts included."""
     from quad_env import docblocks
 
-    here, there = docblocks.data(BENCH_DATA), docblocks.data(SECOND_BENCH_DATA)
+    runs = [docblocks.data(BENCH_DATA)] + [docblocks.data(path) for path in OTHER_BENCH_DATA]
 
-    def ratios(r):  # (the README's table's figures: _peer_ratio, _implicit_ratio, _vector_share)
+    def figures(r):  # (the README's table's figures: _peer_ratio, _implicit_ratio, _vector_share)
         implicit = next((e for e in r.get("implicit_batch", []) if int(e["n"]) == 4096), None)
-        closed = _by_n(r["batch"]).get(4096, float("nan"))
+        batch = _by_n(r["batch"])
+        closed = batch.get(4096, float("nan"))
         return [("closed loop, one drone [steps/s]", f"{r['single_drone_steps_per_s']:,.0f}"),
                 ("closed loop, 4096 drones [drone-steps/s]", f"{closed / 1e6:.2f} M"),
+                ("closed loop, 4096 / 1024 drones",
+                 f"{closed / batch[1024]:.2f}" if batch.get(1024) else "–"),
                 ("closed loop / crazyflow at 4096",
                  f"{_peer_ratio(r)[0]:.2f}" if r.get("peer", {}).get("batch") else "–"),
                 ("implicit / explicit at 4096", f"{_implicit_ratio(r, implicit)[0]:.3f}" if implicit else "–"),
                 ("one gym.make env [steps/s]", f"{r['env_steps_per_s']:,.0f}" if "env_steps_per_s" in r else "–"),
                 ("vector env / closed loop at 4096", f"{_vector_share(r)[0]:.2f}" if r.get("vector_env") else "–")]
 
-    lines = ["| | " + f"{machine_label(here)}, {here.get('date', '?')} (the README's) | "
-             + f"{machine_label(there)}, {there.get('date', '?')} |", "| --- | --- | --- |"]
-    lines += [f"| {a} | {b} | {c} |" for (a, b), (_, c) in zip(ratios(here), ratios(there))]
-    return "\n".join(lines) + "\n\nThat run's table, its verdicts included:\n\n" + readme_table(SECOND_BENCH_DATA)
+    heads = [f"{machine_label(r)}, {r.get('date', '?')}" for r in runs]
+    heads[0] += " (the README's)"
+    lines = ["| | " + " | ".join(heads) + " |", "| --- |" + " --- |" * len(runs)]
+    columns = [figures(r) for r in runs]
+    for i, (name, _) in enumerate(columns[0]):
+        lines.append(f"| {name} | " + " | ".join(column[i][1] for column in columns) + " |")
+    for path, r in zip(OTHER_BENCH_DATA, runs[1:]):
+        lines += ["", f"The run on {machine_label(r)}, its verdicts included:", "", readme_table(path).rstrip("\n")]
+    return "\n".join(lines) + "\n"
 
 
 #: The JSON of ``python scripts/peer_comparison.py`` (docs/PERFORMANCE.md).

@@ -73,7 +73,7 @@ BLOCKS: tuple[Block, ...] = (
     Block("peer-comparison", "docs/PERFORMANCE.md", "quad_env.benchmark:peer_table"),
     Block("operation-count", "docs/PERFORMANCE.md", "quad_env.benchmark:operation_table"),
     Block("env-cost", "docs/PERFORMANCE.md", "quad_env.benchmark:env_cost_table"),
-    Block("second-machine", "docs/PERFORMANCE.md", "quad_env.benchmark:second_machine_table"),
+    Block("other-machines", "docs/PERFORMANCE.md", "quad_env.benchmark:machines_table"),
 )
 
 
