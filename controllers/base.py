@@ -25,7 +25,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from quad_env.checks import positive_number
+from quad_env.checks import positive_number, whole_number
 from quad_env.params import PAPER_PARAMS, QuadrotorParams
 
 
@@ -65,9 +65,7 @@ class Controller:
     # -- the interface ---------------------------------------------------------------
     def reset(self, n: int = 1) -> None:
         """Start ``n`` drones afresh: internal integral states are cleared."""
-        if isinstance(n, bool) or not isinstance(n, (int, np.integer)) or n < 1:
-            raise ValueError(f"number of drones must be an integer >= 1, got {n!r}")
-        self.n = int(n)
+        self.n = whole_number("number of drones", n, minimum=1)
         self.sliding_variable = np.zeros((self.n, 6))
 
     def __call__(self, state, reference, dt: float) -> np.ndarray:

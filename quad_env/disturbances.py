@@ -40,7 +40,7 @@ from typing import Any
 
 import numpy as np
 
-from quad_env.checks import real_number
+from quad_env.checks import real_number, whole_number
 
 from .expression import Expression, ExpressionError, parse_expression
 
@@ -701,9 +701,7 @@ def sample_hybrid_disturbance(
     lo_c, hi_c = _check_range(offset_range, "offset_range")
     lo_a, hi_a = _check_range(amplitude_range, "amplitude_range")
     lo_f, hi_f = _check_range(frequency_range_hz, "frequency_range_hz", lower=0.0)
-    if isinstance(n_terms, bool) or not isinstance(n_terms, numbers.Integral) or n_terms < 0:
-        raise ValueError(f"n_terms must be an integer >= 0, got {n_terms!r}")
-    n_terms = int(n_terms)
+    n_terms = whole_number("n_terms", n_terms)
     shape = (N_CHANNELS, n_terms) if per_channel else (n_terms,)
     offset = rng.uniform(lo_c, hi_c, size=N_CHANNELS if per_channel else None)
     amps = rng.uniform(lo_a, hi_a, size=shape)

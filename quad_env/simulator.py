@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from controllers.base import Controller
-from quad_env.checks import positive_number
+from quad_env.checks import positive_number, whole_number
 from quad_env.loop import (
     STATUS_DIVERGED,
     block_size,
@@ -207,11 +207,8 @@ def simulate(controller: Controller, reference="butterfly", disturbance=None, x0
                         f"got {type(controller).__name__}")
     duration = positive_number("duration", duration)
     dt = positive_number("dt", dt)
-    if int(substeps) != substeps or substeps < 1:
-        raise ValueError(f"substeps must be an integer >= 1, got {substeps!r}")
-    substeps = int(substeps)
-    if int(record_every) != record_every or record_every < 0:
-        raise ValueError(f"record_every must be an integer >= 0, got {record_every!r}")
+    substeps = whole_number("substeps", substeps, minimum=1)
+    record_every = whole_number("record_every", record_every)
     divergence_limit = positive_number("divergence_limit", divergence_limit)
     n_steps = int(round(duration / dt))
     if n_steps < 1:

@@ -195,3 +195,46 @@ def test_every_scalar_parameter_is_checked_by_the_one_check(index):
         assert str(info.value) == f"{name} must be a finite number{BOUNDS[bound]}, got {value!r}", value
     call(np.array(0.5))  # a 0-d array is a number
 
+
+
+def _every_count():
+    """(what the message names, the least value, a call of one caller with the value) for each
+    caller of the shared integer check (quad_env.checks.whole_number)."""
+    from controllers.base import Controller
+    from quad_env.disturbances import sample_hybrid_disturbance
+    from quad_env.envs.vector import make_vector_env
+    from quad_env.experiments.scenarios import fig7_initial_state
+
+    rng = np.random.default_rng(0)
+    return [
+        ("substeps", 1, lambda v: simulate(ARPTNSMC(), "hover", duration=0.002, substeps=v)),
+        ("record_every", 0, lambda v: simulate(ARPTNSMC(), "hover", duration=0.002, record_every=v)),
+        ("substeps", 1, lambda v: make_env_params(False, {"substeps": v})),
+        ("action_delay", 0, lambda v: make_env_params(False, {"action_delay": v})),
+        ("max_episode_steps", 1, lambda v: make_env_params(False, {}, max_episode_steps=v)),
+        ("num_envs", 1, lambda v: make_vector_env("QuadTracking-v0", num_envs=v)),
+        ("p", 1, fig7_initial_state),
+        ("n_terms", 0, lambda v: sample_hybrid_disturbance(rng, n_terms=v)),
+        ("number of drones", 1, lambda v: Controller.reset(ARPTNSMC(), v)),
+    ]
+
+
+COUNTS = 9  #: rows of _every_count()
+
+
+def test_every_row_of_the_counts_table_is_tested():
+    assert len(_every_count()) == COUNTS
+
+
+@pytest.mark.parametrize("index", range(COUNTS))
+def test_every_count_is_checked_by_the_one_integer_check(index):
+    # (before the shared check the simulator's substeps and record_every and Fig. 7's p took a
+    # bool as 0 or 1 and a whole float such as 2.0; the others had copies of their own)
+    name, minimum, call = _every_count()[index]
+    unit = " (steps)" if name == "action_delay" else ""
+    for value in [True, 2.0, np.float64(2.0), "2", minimum - 1]:  # (None: max_episode_steps unset)
+        with pytest.raises(ValueError) as info:
+            call(value)
+        assert str(info.value) == f"{name} must be an integer >= {minimum}{unit}, got {value!r}", value
+    call(np.array(minimum + 1))  # a 0-d integer array is an integer
+    call(np.int64(minimum + 1))

@@ -25,7 +25,7 @@ import re
 
 from controllers.implicit import DISCRETIZATIONS
 from controllers.registry import controller_names
-from quad_env.checks import positive_number, real_number
+from quad_env.checks import positive_number, real_number, whole_number
 from quad_env.cli import UserError, user_input
 
 MAX_STEPS = 2e7  # plant steps of one recorded run (~4 GB of records beyond this)
@@ -217,8 +217,7 @@ def check_scenario(args):
     check_positive(args.duration, "--duration")
     check_positive(args.dt, "--dt")
     check_positive(args.divergence_limit, "--divergence-limit")
-    if args.substeps < 1:
-        raise _user_error(f"--substeps must be an integer >= 1, got {args.substeps}")
+    whole_number("--substeps", args.substeps, minimum=1, error=_user_error)
     n_steps = int(round(args.duration / args.dt))  # (the run's control steps: quad_env.simulator.simulate)
     if n_steps < 2:
         raise _user_error(f"--duration {args.duration:g} s holds fewer than two control periods "

@@ -572,10 +572,7 @@ def make_env_params(residual: bool, kwargs: dict | None = None, *, max_episode_s
         if v <= 0:
             raise _err(f"safe_box[{k!r}] must be > 0, got {v}")
     if max_episode_steps is not None:
-        if isinstance(max_episode_steps, bool) or not isinstance(max_episode_steps, (int, np.integer)) \
-                or max_episode_steps < 1:
-            raise _err(f"max_episode_steps must be an integer >= 1, got {max_episode_steps!r}")
-        max_episode_steps = int(max_episode_steps)
+        max_episode_steps = whole_number("max_episode_steps", max_episode_steps, minimum=1, error=_err)
     return EnvParams(
         residual=bool(residual),
         references=_references(g("reference", "butterfly")),

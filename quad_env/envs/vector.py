@@ -39,6 +39,7 @@ from gymnasium.utils import seeding
 from gymnasium.vector import AutoresetMode, VectorEnv
 from gymnasium.vector.utils import batch_space
 
+from quad_env.checks import whole_number
 from quad_env.envs.base import action_space, check_action, frames_per_second, observation_space
 from quad_env.envs.batch import DroneBatch
 from quad_env.envs.core import make_env_params
@@ -68,8 +69,7 @@ class _QuadVectorBase(Snapshot, VectorEnv):
                  **kwargs: Any):
         self._keep_arguments(num_envs, max_episode_steps=max_episode_steps, autoreset_mode=autoreset_mode,
                              render_mode=render_mode, **kwargs)
-        if isinstance(num_envs, bool) or not isinstance(num_envs, (int, np.integer)) or num_envs < 1:
-            raise ValueError(f"num_envs must be an integer >= 1, got {num_envs!r}")
+        num_envs = whole_number("num_envs", num_envs, minimum=1)
         if render_mode not in (None, "rgb_array"):
             raise ValueError(f"the vector environment renders drone 0 with render_mode='rgb_array' only, "
                              f"got {render_mode!r}")

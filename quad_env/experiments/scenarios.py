@@ -19,6 +19,7 @@ import numpy as np
 
 from controllers.registry import PAPER_COMPARISON
 from controllers.registry import label as controller_label
+from quad_env.checks import whole_number
 
 #: The three schemes compared in every figure of Section V (the registry's).
 COMPARED = PAPER_COMPARISON
@@ -45,8 +46,7 @@ FIG7_BASE = (0.4, 0.0, 0.5, 0.0, -0.3, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0)
 
 def fig7_initial_state(p: int) -> tuple:
     """Gamma_0^(p) of Fig. 7 (interleaved): 3 x 10^(p-1) x base for odd p, 7 x 10^(p-1) x base for even p."""
-    if int(p) != p or p < 1:
-        raise ValueError(f"p must be an integer >= 1, got {p!r}")
+    p = whole_number("p", p, minimum=1)
     scale = (3.0 if p % 2 else 7.0) * 10.0 ** (p - 1)
     return tuple(float(scale * v) for v in FIG7_BASE)
 
