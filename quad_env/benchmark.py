@@ -313,7 +313,9 @@ def peer_table() -> str:
     for row in r["rows"]:
         peer = row.get("crazyflow")
         ratio = f"{row['closed_loop'] / peer:.2f}" if peer else "–"
-        share = f"{row['vector_env'] / row['closed_loop']:.2f}" if row.get("vector_env") else "–"
+        # the paired ratio of the vector env's alternating runs (runs saved before it: the rows' rates)
+        share = row.get("vector_share", row["vector_env"] / row["closed_loop"] if row.get("vector_env") else None)
+        share = "–" if share is None else f"{share:.2f}"
         lines.append(f"| {row['n']} | {cell(row['closed_loop'])} | {cell(row.get('vector_env'))} | {cell(peer)} "
                      f"| {ratio} | {share} |")
     here = next((x.get("crazyflow") for x in r["rows"] if x["n"] == 4096), None)

@@ -12,7 +12,10 @@ nothing). Without crazyflow the peer's rows are left out and the JSON says why.
 
 The measurements alternate per N (quadtrack's closed loop, the peer right after it, then the
 vector env) so that a change of load on a shared machine hits both figures of a ratio alike;
-compare the ratios.
+compare the ratios. The vector env is timed as ``quadtrack bench`` times it
+(:func:`quad_env.envs.benchmark._interleaved_rates`): runs of about a second from a reset (at
+most one episode), alternating with closed-loop runs at the same N; its row's ``vector_share``
+is the median of those runs' paired ratios, the table's "vector env / closed loop".
 """
 
 from __future__ import annotations
@@ -39,14 +42,17 @@ def main() -> int:
     args = parser.parse_args()
 
     from quad_env.benchmark import drone_steps_per_second, machine_facts
-    from quad_env.envs.benchmark import _vector_rate
+    from quad_env.envs.benchmark import _interleaved_rates
 
     peer_ok = PEER_SCRIPT.exists()
     rows = []
     for n in args.sizes:
         row = {"n": n, "closed_loop": drone_steps_per_second(n, target_seconds=1.0, repeats=5)}
         row["crazyflow"] = peer_rate(args.peer_python, n) if peer_ok else None  # right after: the ratio's pair
-        row["vector_env"] = _vector_rate(n, max(50, min(2000, 400_000 // n)), 5) if n > 1 else None
+        row["vector_env"] = None
+        if n > 1:  # as quadtrack bench times it: runs of about a second alternating with the closed loop's
+            vector, closed, share = _interleaved_rates(n, max(50, min(2000, 400_000 // n)), 5, 1.0)
+            row.update(vector_env=vector, vector_closed_loop=closed, vector_share=share)
         rows.append(row)
         print(json.dumps(row), flush=True)
     result = {**machine_facts(), "rows": rows,

@@ -572,3 +572,37 @@ def test_evaluate_refuses_its_seeds_before_it_loads_a_model(capsys, monkeypatch,
     for source in (["--pretrained", "rotor"], ["--pretrained", "paper"], ["--model", "any.zip"]):
         rc, _, err = run_cli(capsys, "evaluate", *source, *argv)
         assert rc == 2 and err.count("\n") == 1 and message in err, (source, err)
+
+
+def test_the_peer_tables_share_is_the_paired_ratio_and_the_machines_table_has_every_run(tmp_path, monkeypatch):
+    """docs/PERFORMANCE.md: the vector env's share in the peer table is the median of the paired
+    ratios where the run has it (scripts/peer_comparison.py), the rows' quotient in older data;
+    the table of machines has a column per run, the README's first."""
+    from quad_env import benchmark as bench
+    from quad_env import docblocks
+
+    (tmp_path / "docs" / "data").mkdir(parents=True)
+    monkeypatch.setattr(docblocks, "ROOT", tmp_path)
+    peer = {"date": "d", "machine": "M", "cpus": 2, "peer": "p",
+            "rows": [{"n": 4096, "closed_loop": 8.0e6, "crazyflow": 2.0e6, "vector_env": 4.0e6,
+                      "vector_closed_loop": 6.0e6, "vector_share": 0.61},
+                     {"n": 1024, "closed_loop": 8.0e6, "crazyflow": 2.0e6, "vector_env": 4.0e6}]}
+    (tmp_path / bench.PEER_DATA).write_text(json.dumps(peer))
+    run = {"single_drone_steps_per_s": 3.0e5, "batch": [{"n": 1024, "drone_steps_per_s": 5.0e6},
+                                                        {"n": 4096, "drone_steps_per_s": 4.0e6}],
+           "peak_memory_mb": 1.0, "date": "README's date", "machine": "M"}
+    (tmp_path / bench.BENCH_DATA).write_text(json.dumps(run))
+    table = bench.peer_table()
+    assert "| 4096 | 8.00 M | 4.00 M | 2.00 M | 4.00 | 0.61 |" in table  # (8 / 4 would say 0.50)
+    assert "| 1024 | 8.00 M | 4.00 M | 2.00 M | 4.00 | 0.50 |" in table
+    others = []
+    for i, path in enumerate(bench.OTHER_BENCH_DATA):
+        others.append({**run, "date": f"date {i}", "batch": [{"n": 1024, "drone_steps_per_s": 5.0e6},
+                                                             {"n": 4096, "drone_steps_per_s": 6.0e6 + i}]})
+        (tmp_path / path).write_text(json.dumps(others[-1]))
+    table = bench.machines_table()
+    head = table.splitlines()[0]
+    assert head.startswith("| | M, README's date (the README's) | M, date 0 |")
+    assert head.count("|") == len(bench.OTHER_BENCH_DATA) + 3  # (a label column, the README's, the others)
+    assert "| closed loop, 4096 / 1024 drones | 0.80 | 1.20 |" in table
+    assert table.count("its verdicts included") == len(bench.OTHER_BENCH_DATA)
