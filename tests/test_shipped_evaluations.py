@@ -22,13 +22,23 @@ import pytest
 
 from quad_env import docblocks
 
-AVX2_NUMPY = {"NPY_DISABLE_CPU_FEATURES": "X86_V4 AVX512_ICL AVX512_SPR"}
 METRICS = ("rmse", "max_error", "chattering", "control_effort")
 
 
+def _avx512_targets() -> str:
+    """The AVX-512 targets among NumPy's dispatched ones (NumPy 2.4: X86_V4 AVX512_ICL AVX512_SPR;
+    earlier: AVX512F, AVX512_SKX, ...), as NPY_DISABLE_CPU_FEATURES takes them."""
+    try:
+        from numpy._core._multiarray_umath import __cpu_dispatch__
+    except ImportError:  # (NumPy 1.x)
+        from numpy.core._multiarray_umath import __cpu_dispatch__
+    return " ".join(f for f in __cpu_dispatch__ if f.startswith("AVX512") or f == "X86_V4")
+
+
 def _evaluate(*args: str) -> dict:
+    env = {**os.environ, "NPY_DISABLE_CPU_FEATURES": _avx512_targets()}
     run = subprocess.run([sys.executable, "-m", "quad_env.cli", "evaluate", *args, "--json"],
-                         env={**os.environ, **AVX2_NUMPY}, cwd=docblocks.ROOT, capture_output=True, text=True)
+                         env=env, cwd=docblocks.ROOT, capture_output=True, text=True)
     assert run.returncode == 0, run.stderr
     return json.loads(run.stdout)
 
