@@ -27,11 +27,9 @@ METRICS = ("rmse", "max_error", "chattering", "control_effort")
 
 def _avx512_targets() -> str:
     """The AVX-512 targets among NumPy's dispatched ones (NumPy 2.4: X86_V4 AVX512_ICL AVX512_SPR;
-    earlier: AVX512F, AVX512_SKX, ...), as NPY_DISABLE_CPU_FEATURES takes them."""
-    try:
-        from numpy._core._multiarray_umath import __cpu_dispatch__
-    except ImportError:  # (NumPy 1.x)
-        from numpy.core._multiarray_umath import __cpu_dispatch__
+    NumPy 2.0: AVX512F AVX512_SKX ...), as NPY_DISABLE_CPU_FEATURES takes them."""
+    from numpy._core._multiarray_umath import __cpu_dispatch__
+
     return " ".join(f for f in __cpu_dispatch__ if f.startswith("AVX512") or f == "X86_V4")
 
 
