@@ -196,7 +196,6 @@ def test_every_scalar_parameter_is_checked_by_the_one_check(index):
     call(np.array(0.5))  # a 0-d array is a number
 
 
-
 def _every_count():
     """(what the message names, the least value, a call of one caller with the value) for each
     caller of the shared integer check (quad_env.checks.whole_number)."""

@@ -177,8 +177,8 @@ def _scale_range(name: str, value, *, zero_ok: bool = False) -> tuple[float, flo
         pair = False
     if not pair:  # (a string was read as its characters: "12" gave the range (1, 2))
         raise _err(f"{name} must be a number or a pair (low, high), got {value!r}")
-    lo, hi = (_finite(name, x) for x in value)
-    if not (math.isfinite(lo) and math.isfinite(hi) and (0 <= lo if zero_ok else 0 < lo) and lo <= hi):
+    lo, hi = (_finite(name, x) for x in value)  # (finite, or refused by the shared check)
+    if not ((0 <= lo if zero_ok else 0 < lo) and lo <= hi):
         raise _err(f"{name} must satisfy {'0 <=' if zero_ok else '0 <'} low <= high, got {value!r}")
     if zero_ok and lo == 0.0 and hi > 0.0:
         raise _err(f"{name}: a range must not include 0 (the rotors would switch between lagged and instant)")
